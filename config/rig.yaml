@@ -1,0 +1,39 @@
+# The virtual rig's "true" parameters: what the plant integrates. They differ from the nominal
+# model on purpose (the controllers only know platform.* and cylinder.*). Sources and reasoning:
+# docs/parameters.md and docs/rig.md.
+rig:
+  mass_kg: 28.75               # nominal 25.0 + 15 % (payload/mass uncertainty)
+  inertia_kgm2: [0.52, 0.56, 0.82]   # nominal + ~15 %
+  com_offset_m: [0.010, -0.006, 0.012] # centre-of-mass offset in the platform frame
+  # Per-cylinder geometry error of the joints (mounting tolerance), metres, added to the nominal
+  # joint positions. Zero by default.
+  joint_error_m: 0.0
+  friction:
+    coulomb_offset_n: 94.0
+    coulomb_load_slope: 0.204
+    viscous_ns_per_m: 142.8
+    # per-cylinder multiplicative spread of the Coulomb and viscous terms (one factor per leg)
+    spread: [1.06, 0.95, 1.03, 0.92, 1.08, 0.97]
+    # low-speed deviation (Stribeck-like bump, the paper's approximation error d_f):
+    # F = Fc * (1 + stribeck_gain * exp(-(v / stribeck_velocity)^2)) + Fv v
+    stribeck_gain: 0.15
+    stribeck_velocity_mps: 0.004
+    # slow random variation of the Coulomb level (fraction, 1 sigma) and its correlation time
+    noise_fraction: 0.02
+    noise_time_s: 0.5
+  # Sensor side of the drive: noise added to velocity actual (0x606C), m/s 1 sigma.
+  velocity_noise_mps: 0.0005
+  # Plant integration.
+  max_substep_s: 0.00025       # fixed internal steps of at most this length per control period
+  integrator: implicitfast      # MuJoCo integrator: implicitfast | RK4 | Euler | implicit
+  # Hard end stops of the legs (mechanical), metres of leg length.
+  hard_stop_min_m: 0.645
+  hard_stop_max_m: 0.955
+  # Initial pose of the platform when the rig starts (held by friction), [m m m deg deg deg].
+  initial_pose: [0.0, 0.0, -0.05, 0.0, 0.0, 0.0]
+  seed: 1
+  # The single-cylinder friction rig (paper Fig. 4): one vertical cylinder lifting a weight.
+  single:
+    weight_kg: 25.0
+    cylinder_index: 0          # which cylinder's friction spread it carries
+    initial_length_m: 0.70

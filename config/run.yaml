@@ -1,0 +1,13 @@
+# The controller process: period, pacing and records. Sources: docs/runtime.md.
+run:
+  period_s: 0.00157            # paper section 4.2
+  lockstep: false              # real-time pacing by default; --lockstep waits for TPDOs instead
+  spin_s: 0.0002               # sleep until this long before a deadline, then spin
+  late_fraction: 0.5           # a SYNC later than this fraction of the period is "late"
+  realtime:
+    sched_fifo_priority: 80    # applied when permitted
+    cpu_affinity: [1]          # applied when permitted
+    lock_memory: true
+  move_to_start_s: 2.0         # smooth move from the measured pose to the trajectory start
+  stop_ramp_s: 0.5             # smooth ramp to hold at the end or on a stop request
+  out_dir: runs

@@ -1,0 +1,173 @@
+"""Range rules and cross-checks on top of the schema the defaults define.
+
+The numbers here are validation limits (what is physically meaningful at all), not parameters;
+every parameter lives in ``config/``. Patterns are globs over dotted keys, list elements as ``*``.
+First match wins, so put specific patterns before general ones.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+from stewart_hil.config.loader import Rule
+
+if TYPE_CHECKING:
+    from stewart_hil.config.loader import CheckFn, Config
+
+POS = Rule(gt=0.0)
+NONNEG = Rule(ge=0.0)
+FRACTION = Rule(gt=0.0, le=1.0)
+
+RULES: dict[str, Rule] = {
+    # platform
+    "platform.geometry.*_radius_m": Rule(gt=0.0, le=10.0),
+    "platform.geometry.*_angles_deg.*": Rule(ge=-360.0, le=360.0),
+    "platform.geometry.leg_*_m": Rule(gt=0.0, le=20.0),
+    "platform.geometry.home_leg_m": Rule(gt=0.0, le=20.0),
+    "platform.mass_kg": Rule(gt=0.0, le=1e5),
+    "platform.inertia_kgm2.*": Rule(gt=0.0, le=1e5),
+    "platform.com_offset_m.*": Rule(ge=-1.0, le=1.0),
+    "platform.gravity_mps2": Rule(ge=0.0, le=100.0),
+    # cylinder
+    "cylinder.screw_lead_m": Rule(gt=0.0, le=0.1),
+    "cylinder.nut_diameter_m": Rule(gt=0.0, le=0.5),
+    "cylinder.motor.*": POS,
+    "cylinder.encoder_counts_per_rev": Rule(ge=4, le=2**31),
+    "cylinder.length_at_zero_counts_m": Rule(ge=0.0, le=20.0),
+    "cylinder.friction.coulomb_offset_n": Rule(ge=0.0, le=1e5),
+    "cylinder.friction.coulomb_load_slope": Rule(ge=0.0, le=10.0),
+    "cylinder.friction.viscous_ns_per_m": Rule(ge=0.0, le=1e6),
+    "cylinder.friction.bounds.*": Rule(ge=0.0, le=1e6),
+    "cylinder.friction.fit": Rule(any_type=True),
+    "cylinder.friction.fit.*": Rule(any_type=True),
+    # rig
+    "rig.mass_kg": Rule(gt=0.0, le=1e5),
+    "rig.inertia_kgm2.*": Rule(gt=0.0, le=1e5),
+    "rig.com_offset_m.*": Rule(ge=-1.0, le=1.0),
+    "rig.joint_error_m": Rule(ge=0.0, le=0.05),
+    "rig.friction.spread": Rule(any_length=False),
+    "rig.friction.spread.*": Rule(gt=0.0, le=10.0),
+    "rig.friction.stribeck_gain": Rule(ge=0.0, le=10.0),
+    "rig.friction.stribeck_velocity_mps": POS,
+    "rig.friction.noise_fraction": Rule(ge=0.0, le=1.0),
+    "rig.friction.noise_time_s": POS,
+    "rig.friction.*": NONNEG,
+    "rig.velocity_noise_mps": NONNEG,
+    "rig.max_substep_s": Rule(gt=0.0, le=0.01),
+    "rig.integrator": Rule(choices=("implicitfast", "RK4", "Euler", "implicit")),
+    "rig.hard_stop_*": POS,
+    "rig.single.weight_kg": Rule(ge=0.0, le=1e4),
+    "rig.single.cylinder_index": Rule(ge=0, le=5),
+    "rig.single.initial_length_m": POS,
+    "rig.seed": NONNEG,
+    # can
+    "can.bitrate": Rule(choices=(10000, 20000, 50000, 125000, 250000, 500000, 800000, 1000000)),
+    "can.node_ids.*": Rule(ge=1, le=127),
+    "can.budget_*": FRACTION,
+    "can.log_format": Rule(choices=("asc", "log", "blf")),
+    "can.*_timeout_s": Rule(gt=0.0, le=600.0),
+    "can.pdo.*": Rule(any_length=True),
+    "can.pdo.*.*.number": Rule(ge=1, le=512),
+    "can.pdo.*.*.cob_base": Rule(ge=0x080, le=0x7FF),
+    "can.pdo.*.*.transmission": Rule(ge=0, le=255),
+    "can.pdo.*.*.entries": Rule(any_length=True),
+    # drive
+    "drive.profile": Rule(choices=("virtual", "akd")),
+    "drive.profiles.*.period_rule": Rule(choices=("any", "whole_ms")),
+    "drive.profiles.*.*_period_s": Rule(gt=0.0, le=1.0),
+    "drive.*_ms": Rule(ge=0, le=65535),
+    "drive.sync_timeout_periods": Rule(ge=1, le=100000),
+    "drive.over_torque_periods": Rule(ge=1, le=10**7),
+    "drive.lockstep_timeout_s": Rule(gt=0.0, le=3600.0),
+    "drive.following_error_m": POS,
+    # run
+    "run.period_s": Rule(ge=0.0002, le=0.1),
+    "run.spin_s": Rule(ge=0.0, le=0.01),
+    "run.late_fraction": FRACTION,
+    "run.realtime.sched_fifo_priority": Rule(ge=1, le=99),
+    "run.realtime.cpu_affinity": Rule(any_length=True),
+    "run.realtime.cpu_affinity.*": Rule(ge=0, le=4096),
+    "run.*_s": Rule(ge=0.0, le=3600.0),
+}
+
+
+def _check_geometry(cfg: Config) -> None:
+    g = cfg["platform"]["geometry"]
+    if not g["leg_min_m"] < g["home_leg_m"] < g["leg_max_m"]:
+        raise cfg.error("platform.geometry.home_leg_m",
+                        f"inconsistent geometry: home leg {g['home_leg_m']} m is not between "
+                        f"leg_min_m {g['leg_min_m']} and leg_max_m {g['leg_max_m']}")
+    # The home leg must be long enough to reach from base to top joint with a positive height.
+    for i, (a, b) in enumerate(zip(g["base_angles_deg"], g["top_angles_deg"])):
+        bx, by = g["base_radius_m"] * math.cos(math.radians(a)), g["base_radius_m"] * math.sin(
+            math.radians(a))
+        tx, ty = g["top_radius_m"] * math.cos(math.radians(b)), g["top_radius_m"] * math.sin(
+            math.radians(b))
+        horiz = math.hypot(tx - bx, ty - by)
+        if horiz >= 0.98 * g["home_leg_m"]:
+            raise cfg.error("platform.geometry.top_angles_deg",
+                            f"inconsistent geometry: leg {i + 1} spans {horiz:.3f} m horizontally, "
+                            f"too far for a home leg of {g['home_leg_m']} m")
+    from stewart_hil.model.geometry import Model
+    from stewart_hil.model.kinematics import jacobian
+
+    geo = Model.from_config(cfg)
+    import numpy as np
+
+    cond = float(np.linalg.cond(jacobian(geo, np.zeros(6))))
+    if not math.isfinite(cond) or cond > 1e6:
+        raise cfg.error("platform.geometry", f"inconsistent geometry: the Jacobian at home is "
+                                             f"singular (condition number {cond:.3g})")
+
+
+def _check_friction_bounds(cfg: Config) -> None:
+    f = cfg["cylinder"]["friction"]
+    b = f["bounds"]
+    if not b["coulomb_slope_lo"] <= f["coulomb_load_slope"] <= b["coulomb_slope_hi"]:
+        raise cfg.error("cylinder.friction.bounds",
+                        f"coulomb_load_slope {f['coulomb_load_slope']} lies outside the bounds "
+                        f"[{b['coulomb_slope_lo']}, {b['coulomb_slope_hi']}]")
+    if not b["viscous_lo_ns_per_m"] <= f["viscous_ns_per_m"] <= b["viscous_hi_ns_per_m"]:
+        raise cfg.error("cylinder.friction.bounds",
+                        f"viscous_ns_per_m {f['viscous_ns_per_m']} lies outside the bounds "
+                        f"[{b['viscous_lo_ns_per_m']}, {b['viscous_hi_ns_per_m']}]")
+
+
+def _check_motor(cfg: Config) -> None:
+    m = cfg["cylinder"]["motor"]
+    if m["peak_torque_nm"] < m["rated_torque_nm"]:
+        raise cfg.error("cylinder.motor.peak_torque_nm",
+                        f"peak torque {m['peak_torque_nm']} N m is below the rated torque "
+                        f"{m['rated_torque_nm']} N m")
+    # 0x6071 is INTEGER16 per-mille of rated torque: the peak must be representable.
+    if m["peak_torque_nm"] / m["rated_torque_nm"] * 1000.0 > 32767:
+        raise cfg.error("cylinder.motor.peak_torque_nm", "peak/rated ratio exceeds INTEGER16 "
+                                                         "per-mille range")
+
+
+def _check_rig(cfg: Config) -> None:
+    g = cfg["platform"]["geometry"]
+    r = cfg["rig"]
+    if not r["hard_stop_min_m"] <= g["leg_min_m"] < g["leg_max_m"] <= r["hard_stop_max_m"]:
+        raise cfg.error("rig.hard_stop_min_m", "hard stops must enclose [leg_min_m, leg_max_m]")
+    if not r["hard_stop_min_m"] < r["single"]["initial_length_m"] < r["hard_stop_max_m"]:
+        raise cfg.error("rig.single.initial_length_m", "must lie between the hard stops")
+
+
+def _check_can(cfg: Config) -> None:
+    c = cfg["can"]
+    if len(set(c["node_ids"])) != len(c["node_ids"]):
+        raise cfg.error("can.node_ids", "node ids must be distinct")
+    if c["budget_warn"] > c["budget_refuse"]:
+        raise cfg.error("can.budget_warn", "must not exceed can.budget_refuse")
+
+
+def _check_drive(cfg: Config) -> None:
+    d = cfg["drive"]
+    if d["profile"] not in d["profiles"]:
+        raise cfg.error("drive.profile", f"no profile {d['profile']!r} in drive.profiles")
+
+
+CHECKS: list[CheckFn] = [_check_geometry, _check_friction_bounds, _check_motor, _check_rig,
+                         _check_can, _check_drive]

@@ -1,0 +1,198 @@
+"""Inverse and forward kinematics and the Jacobian (eq. 5: y_dot = J q_dot)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+from stewart_hil.model.geometry import Model
+
+F64 = NDArray[np.float64]
+
+
+def _batch(q: F64) -> tuple[F64, bool]:
+    q = np.asarray(q, dtype=float)
+    return (q[None, :], True) if q.ndim == 1 else (q, False)
+
+
+def _trig(ang: F64) -> tuple[F64, ...]:
+    c = np.cos(ang)
+    s = np.sin(ang)
+    return c[:, 0], s[:, 0], c[:, 1], s[:, 1], c[:, 2], s[:, 2]
+
+
+def rotation(angles: F64) -> F64:
+    """R = Rx(roll) Ry(pitch) Rz(yaw) for angles (..., 3) -> (..., 3, 3)."""
+    a, single = _batch(angles)
+    cx, sx, cy, sy, cz, sz = _trig(a)
+    R = np.empty((a.shape[0], 3, 3))
+    R[:, 0, 0] = cy * cz
+    R[:, 0, 1] = -cy * sz
+    R[:, 0, 2] = sy
+    R[:, 1, 0] = sx * sy * cz + cx * sz
+    R[:, 1, 1] = -sx * sy * sz + cx * cz
+    R[:, 1, 2] = -sx * cy
+    R[:, 2, 0] = -cx * sy * cz + sx * sz
+    R[:, 2, 1] = cx * sy * sz + sx * cz
+    R[:, 2, 2] = cx * cy
+    return R[0] if single else R
+
+
+def angular_velocity_matrix(angles: F64) -> F64:
+    """T(q) with omega = T(q) [roll_dot, pitch_dot, yaw_dot] in {B}: columns e_x, Rx e_y,
+    Rx Ry e_z. Shape (..., 3, 3)."""
+    a, single = _batch(angles)
+    cx, sx, cy, sy, _, _ = _trig(a)
+    T = np.zeros((a.shape[0], 3, 3))
+    T[:, 0, 0] = 1.0
+    T[:, 1, 1] = cx
+    T[:, 2, 1] = sx
+    T[:, 0, 2] = sy
+    T[:, 1, 2] = -sx * cy
+    T[:, 2, 2] = cx * cy
+    return T[0] if single else T
+
+
+def _angular_velocity_matrix_dot(angles: F64, rates: F64) -> F64:
+    cx, sx, cy, sy, _, _ = _trig(angles)
+    dx, dy = rates[:, 0], rates[:, 1]
+    Td = np.zeros((angles.shape[0], 3, 3))
+    Td[:, 1, 1] = -sx * dx
+    Td[:, 2, 1] = cx * dx
+    Td[:, 0, 2] = cy * dy
+    Td[:, 1, 2] = -cx * cy * dx + sx * sy * dy
+    Td[:, 2, 2] = -sx * cy * dx - cx * sy * dy
+    return Td
+
+
+class IK(NamedTuple):
+    """Inverse kinematics of a pose: leg vectors (..., 6, 3) from base to top joint in {B},
+    lengths (..., 6) in m, unit directions (..., 6, 3), and the rotated top joints R t_i."""
+
+    legs: F64
+    lengths: F64
+    units: F64
+    top_world: F64
+
+
+def inverse_kinematics(model: Model, q: F64) -> IK:
+    """Leg vectors L_i = p + R t_i - b_i, lengths |L_i| and unit directions L_i / |L_i|."""
+    qb, single = _batch(q)
+    R = rotation(qb[:, 3:])
+    rt = np.einsum("nij,kj->nki", R, model.top)
+    legs = qb[:, None, :3] + rt - model.base[None]
+    lengths = np.sqrt(np.einsum("nki,nki->nk", legs, legs))
+    units = legs / lengths[..., None]
+    if single:
+        return IK(legs[0], lengths[0], units[0], rt[0])
+    return IK(legs, lengths, units, rt)
+
+
+def leg_lengths(model: Model, q: F64) -> F64:
+    return inverse_kinematics(model, q).lengths
+
+
+def _jacobian_from_ik(ik: IK, T: F64) -> F64:
+    units, rt = ik.units, ik.top_world
+    cross = np.cross(rt, units)
+    return np.concatenate([units, np.einsum("nki,nij->nkj", cross, T)], axis=-1)
+
+
+def jacobian(model: Model, q: F64) -> F64:
+    """J(q), (..., 6, 6): row i = [n_i^T, ((R t_i) x n_i)^T T(q)], so that y_dot = J q_dot."""
+    qb, single = _batch(q)
+    ik = inverse_kinematics(model, qb)
+    J = _jacobian_from_ik(ik, angular_velocity_matrix(qb[:, 3:]))
+    return J[0] if single else J
+
+
+def jacobian_dot(model: Model, q: F64, qd: F64) -> F64:
+    """dJ/dt along q_dot, (..., 6, 6)."""
+    qb, single = _batch(q)
+    qdb, _ = _batch(qd)
+    ik = inverse_kinematics(model, qb)
+    T = angular_velocity_matrix(qb[:, 3:])
+    Td = _angular_velocity_matrix_dot(qb[:, 3:], qdb[:, 3:])
+    w = np.einsum("nij,nj->ni", T, qdb[:, 3:])
+    rt_dot = np.cross(w[:, None, :], ik.top_world)
+    leg_dot = qdb[:, None, :3] + rt_dot
+    n = ik.units
+    n_dot = (leg_dot - n * np.einsum("nki,nki->nk", n, leg_dot)[..., None]) / ik.lengths[..., None]
+    cross = np.cross(ik.top_world, n)
+    cross_dot = np.cross(rt_dot, n) + np.cross(ik.top_world, n_dot)
+    rot = np.einsum("nki,nij->nkj", cross_dot, T) + np.einsum("nki,nij->nkj", cross, Td)
+    Jd = np.concatenate([n_dot, rot], axis=-1)
+    return Jd[0] if single else Jd
+
+
+# ---------------------------------------------------------------------------------------------
+# Forward kinematics (Newton-Raphson, after LinuxCNC genhexkins: iteration limit, tolerance,
+# explicit failure code; never a silently wrong pose).
+
+FK_OK = 0
+FK_NOT_CONVERGED = 1
+FK_SINGULAR = 2
+FK_DIVERGED = 3
+FK_BAD_INPUT = 4
+FK_CODES = {FK_OK: "ok", FK_NOT_CONVERGED: "not converged", FK_SINGULAR: "singular Jacobian",
+            FK_DIVERGED: "diverged outside the workspace", FK_BAD_INPUT: "non-finite input"}
+
+
+@dataclass(frozen=True)
+class FKResult:
+    """q: the pose (meaningful only when ok); code: FK_* (0 = ok); iterations used; residual:
+    max |l(q) - l_measured| in m at the returned q."""
+
+    q: F64
+    ok: bool
+    code: int
+    iterations: int
+    residual: float
+
+    @property
+    def reason(self) -> str:
+        return FK_CODES[self.code]
+
+
+def forward_kinematics(model: Model, lengths: F64, q0: F64 | None = None, *, tol: float = 1e-12,
+                       max_iter: int = 20, max_step: float = 0.2,
+                       workspace: float = 1.0) -> FKResult:
+    """Pose from six leg lengths by Newton-Raphson, warm-started at ``q0`` (home if None).
+
+    Converged when the largest length residual is below ``tol`` (m). Fails with a code (not an
+    exception) when the input is not finite, the Jacobian is singular, the iterate leaves the
+    ``workspace`` box (|translation| m, |angle| rad), or ``max_iter`` is reached. Each Newton
+    step is limited to ``max_step`` (inf-norm) so a poor warm start cannot jump across branches.
+    """
+    lengths = np.asarray(lengths, dtype=float)
+    q = np.zeros(6) if q0 is None else np.array(q0, dtype=float)
+    if lengths.shape != (6,) or not np.all(np.isfinite(lengths)) or not np.all(np.isfinite(q)):
+        return FKResult(q, False, FK_BAD_INPUT, 0, float("inf"))
+    res = float("inf")
+    for it in range(1, max_iter + 1):
+        ik = inverse_kinematics(model, q[None])
+        r = ik.lengths[0] - lengths
+        res = float(np.max(np.abs(r)))
+        if res < tol:
+            return FKResult(q, True, FK_OK, it - 1, res)
+        J = _jacobian_from_ik(ik, angular_velocity_matrix(q[None, 3:]))[0]
+        try:
+            dq = np.linalg.solve(J, r)
+        except np.linalg.LinAlgError:
+            return FKResult(q, False, FK_SINGULAR, it, res)
+        step = float(np.max(np.abs(dq)))
+        if not np.isfinite(step):
+            return FKResult(q, False, FK_SINGULAR, it, res)
+        if step > max_step:
+            dq *= max_step / step
+        q = q - dq
+        if np.max(np.abs(q)) > workspace:
+            return FKResult(q, False, FK_DIVERGED, it, res)
+    ik = inverse_kinematics(model, q[None])
+    res = float(np.max(np.abs(ik.lengths[0] - lengths)))
+    if res < tol:
+        return FKResult(q, True, FK_OK, max_iter, res)
+    return FKResult(q, False, FK_NOT_CONVERGED, max_iter, res)
