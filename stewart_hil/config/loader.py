@@ -70,6 +70,17 @@ class _NoAliasLoader(yaml.SafeLoader):
         return super().construct_mapping(node, deep=deep)
 
 
+# YAML 1.1 (PyYAML) reads 1e-5 or 1e999 as strings; accept YAML 1.2 floats as numbers.
+import re as _re  # noqa: E402
+
+_NoAliasLoader.yaml_implicit_resolvers = {
+    k: list(v) for k, v in yaml.SafeLoader.yaml_implicit_resolvers.items()}
+_NoAliasLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    _re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
+    list("-+0123456789"))
+
+
 def _depth(obj: Any, limit: int = MAX_DEPTH) -> int:
     stack = [(obj, 1)]
     deepest = 0

@@ -23,6 +23,7 @@ from stewart_hil.model.kinematics import (
     _angular_velocity_matrix_dot,
     _batch,
     _jacobian_from_ik,
+    _rot_T_single,
     angular_velocity_matrix,
     inverse_kinematics,
     jacobian_dot,
@@ -56,8 +57,62 @@ def _AB(model: Model, q: F64) -> tuple[F64, F64, F64, F64]:
     return A, B, R, T
 
 
+def _skew3(v: F64) -> F64:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def _single_blocks(model: Model, q: F64) -> tuple[F64, F64, F64, F64, F64]:
+    R, T = _rot_T_single(q[3:])
+    rc = R @ model.com
+    Ar = -_skew3(rc) @ T
+    Br = R.T @ T
+    return R, T, rc, Ar, Br
+
+
+def _mass_single(model: Model, q: F64) -> F64:
+    _, _, _, Ar, Br = _single_blocks(model, q)
+    m = model.mass
+    M = np.zeros((6, 6))
+    M[:3, :3] = m * np.eye(3)
+    M[:3, 3:] = m * Ar
+    M[3:, :3] = m * Ar.T
+    M[3:, 3:] = m * (Ar.T @ Ar) + (Br.T * model.inertia) @ Br
+    return M
+
+
+def _coriolis_single(model: Model, q: F64, qd: F64) -> F64:
+    R, T, rc, Ar, Br = _single_blocks(model, q)
+    cx, sx, cy, sy = np.cos(q[3]), np.sin(q[3]), np.cos(q[4]), np.sin(q[4])
+    dx, dy = qd[3], qd[4]
+    Td = np.array([[0.0, 0.0, cy * dy],
+                   [0.0, -sx * dx, -cx * cy * dx + sx * sy * dy],
+                   [0.0, cx * dx, -sx * cy * dx - cx * sy * dy]])
+    w = T @ qd[3:]
+    rc_dot = _skew3(w) @ rc
+    Ard = -_skew3(rc_dot) @ T - _skew3(rc) @ Td
+    Rd = _skew3(w) @ R
+    Brd = Rd.T @ T + R.T @ Td
+    wb = Br @ qd[3:]
+    Iw = model.inertia * wb
+    C = np.zeros((6, 6))
+    C[:3, 3:] = model.mass * Ard
+    C[3:, 3:] = (model.mass * (Ar.T @ Ard) + (Br.T * model.inertia) @ Brd
+                 - Br.T @ _skew3(Iw) @ Br)
+    return C
+
+
+def _gravity_single(model: Model, q: F64) -> F64:
+    _, _, _, Ar, _ = _single_blocks(model, q)
+    G = np.zeros(6)
+    G[2] = model.mass * model.gravity
+    G[3:] = model.mass * model.gravity * Ar[2]
+    return G
+
+
 def mass_matrix(model: Model, q: F64) -> F64:
     """M(q), (..., 6, 6), kg and kg m^2 blocks."""
+    if np.ndim(q) == 1:
+        return _mass_single(model, np.asarray(q, dtype=float))
     qb, single = _batch(q)
     A, B, _, _ = _AB(model, qb)
     I = np.diag(model.inertia)
@@ -81,6 +136,8 @@ def _derivs(model: Model, q: F64, qd: F64) -> tuple[F64, F64, F64, F64]:
 
 def coriolis_matrix(model: Model, q: F64, qd: F64) -> F64:
     """C(q, q_dot), (..., 6, 6), chosen so that dM/dt - 2C is skew-symmetric."""
+    if np.ndim(q) == 1:
+        return _coriolis_single(model, np.asarray(q, dtype=float), np.asarray(qd, dtype=float))
     qb, single = _batch(q)
     qdb, _ = _batch(qd)
     A, B, Ad, Bd = _derivs(model, qb, qdb)
@@ -94,6 +151,8 @@ def coriolis_matrix(model: Model, q: F64, qd: F64) -> F64:
 
 def gravity_vector(model: Model, q: F64) -> F64:
     """G(q), (..., 6): generalized gravity force (N, N m)."""
+    if np.ndim(q) == 1:
+        return _gravity_single(model, np.asarray(q, dtype=float))
     qb, single = _batch(q)
     A, _, _, _ = _AB(model, qb)
     G = model.mass * model.gravity * A[:, 2, :]

@@ -103,10 +103,11 @@ def _jacobian_from_ik(ik: IK, T: F64) -> F64:
 
 def jacobian(model: Model, q: F64) -> F64:
     """J(q), (..., 6, 6): row i = [n_i^T, ((R t_i) x n_i)^T T(q)], so that y_dot = J q_dot."""
-    qb, single = _batch(q)
-    ik = inverse_kinematics(model, qb)
-    J = _jacobian_from_ik(ik, angular_velocity_matrix(qb[:, 3:]))
-    return J[0] if single else J
+    q = np.asarray(q, dtype=float)
+    if q.ndim == 1:
+        return ik_jacobian_single(model, q)[1]
+    ik = inverse_kinematics(model, q)
+    return _jacobian_from_ik(ik, angular_velocity_matrix(q[:, 3:]))
 
 
 def jacobian_dot(model: Model, q: F64, qd: F64) -> F64:
@@ -173,12 +174,11 @@ def forward_kinematics(model: Model, lengths: F64, q0: F64 | None = None, *, tol
         return FKResult(q, False, FK_BAD_INPUT, 0, float("inf"))
     res = float("inf")
     for it in range(1, max_iter + 1):
-        ik = inverse_kinematics(model, q[None])
-        r = ik.lengths[0] - lengths
+        cur, J, _ = ik_jacobian_single(model, q)
+        r = cur - lengths
         res = float(np.max(np.abs(r)))
         if res < tol:
             return FKResult(q, True, FK_OK, it - 1, res)
-        J = _jacobian_from_ik(ik, angular_velocity_matrix(q[None, 3:]))[0]
         try:
             dq = np.linalg.solve(J, r)
         except np.linalg.LinAlgError:
@@ -191,8 +191,45 @@ def forward_kinematics(model: Model, lengths: F64, q0: F64 | None = None, *, tol
         q = q - dq
         if np.max(np.abs(q)) > workspace:
             return FKResult(q, False, FK_DIVERGED, it, res)
-    ik = inverse_kinematics(model, q[None])
-    res = float(np.max(np.abs(ik.lengths[0] - lengths)))
+    res = float(np.max(np.abs(ik_jacobian_single(model, q)[0] - lengths)))
     if res < tol:
         return FKResult(q, True, FK_OK, max_iter, res)
     return FKResult(q, False, FK_NOT_CONVERGED, max_iter, res)
+
+
+# ---------------------------------------------------------------------------------------------
+# Single-pose fast path (the control cycle evaluates one pose: avoid batched einsum overhead).
+
+
+def _rot_T_single(a: F64) -> tuple[F64, F64]:
+    import math
+
+    cx, sx = math.cos(a[0]), math.sin(a[0])
+    cy, sy = math.cos(a[1]), math.sin(a[1])
+    cz, sz = math.cos(a[2]), math.sin(a[2])
+    R = np.array([[cy * cz, -cy * sz, sy],
+                  [sx * sy * cz + cx * sz, -sx * sy * sz + cx * cz, -sx * cy],
+                  [-cx * sy * cz + sx * sz, cx * sy * sz + sx * cz, cx * cy]])
+    T = np.array([[1.0, 0.0, sy], [0.0, cx, -sx * cy], [0.0, sx, cx * cy]])
+    return R, T
+
+
+def _cross_rows(a: F64, b: F64) -> F64:
+    out = np.empty_like(a)
+    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
+    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
+    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    return out
+
+
+def ik_jacobian_single(model: Model, q: F64) -> tuple[F64, F64, F64]:
+    """(lengths (6,), J (6, 6), top joints R t_i (6, 3)) for one pose, the cycle's fast path."""
+    R, T = _rot_T_single(q[3:])
+    rt = model.top @ R.T
+    legs = rt + (q[:3] - model.base)
+    lengths = np.sqrt(np.sum(legs * legs, axis=1))
+    n = legs / lengths[:, None]
+    J = np.empty((6, 6))
+    J[:, :3] = n
+    J[:, 3:] = _cross_rows(rt, n) @ T
+    return lengths, J, rt
