@@ -90,3 +90,18 @@ class Scaling:
     def velocity_to_counts_per_s(self, v_mps: ArrayLike) -> NDArray[np.int64]:
         c = np.rint(np.asarray(v_mps, dtype=float) / self.metres_per_count)
         return np.clip(c, -INT32_MAX, INT32_MAX).astype(np.int64)
+
+
+# Reports: pose errors with translation in mm and rotation in degrees (as the paper).
+POSE_REPORT_UNITS = ("mm", "mm", "mm", "deg", "deg", "deg")
+_POSE_REPORT_SCALE = np.array([1e3, 1e3, 1e3, 180.0 / math.pi, 180.0 / math.pi, 180.0 / math.pi])
+
+
+def pose_to_report(q: ArrayLike) -> NDArray[np.float64]:
+    """A pose or pose error (..., 6) in SI -> mm for translations, degrees for rotations."""
+    return np.asarray(q, dtype=float) * _POSE_REPORT_SCALE
+
+
+def pose_from_report(q: ArrayLike) -> NDArray[np.float64]:
+    """The inverse of :func:`pose_to_report` (config and trajectory files give mm/deg)."""
+    return np.asarray(q, dtype=float) / _POSE_REPORT_SCALE

@@ -1,0 +1,121 @@
+"""Absolute-deadline pacing on a monotonic clock, and the real-time settings of the process."""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import gc
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+
+class Pacer:
+    """Deadlines t0 + k T on ``time.perf_counter`` (monotonic): sleep until ``spin`` before the
+    deadline, then spin. Never accumulates drift; a deadline already missed by more than one
+    period is skipped (counted), so an overrun never causes a burst of back-to-back SYNCs."""
+
+    def __init__(self, period: float, spin: float) -> None:
+        self.period = period
+        self.spin = spin
+        self.t0 = 0.0
+        self.k = 0
+        self.skipped = 0
+
+    def start(self, delay: float | None = None) -> None:
+        self.t0 = time.perf_counter() + (self.period if delay is None else delay)
+        self.k = 0
+
+    def wait(self) -> tuple[float, float]:
+        """Block until the next deadline; returns (deadline, lateness in s) of this wake-up."""
+        deadline = self.t0 + self.k * self.period
+        now = time.perf_counter()
+        if now - deadline > self.period:
+            missed = int((now - deadline) // self.period)
+            self.k += missed
+            self.skipped += missed
+            deadline = self.t0 + self.k * self.period
+        remaining = deadline - now - self.spin
+        if remaining > 0:
+            time.sleep(remaining)
+        while True:
+            now = time.perf_counter()
+            if now >= deadline:
+                break
+        self.k += 1
+        return deadline, now - deadline
+
+
+@dataclass
+class RealtimeReport:
+    """What was applied to the control thread, and why not where it was not."""
+
+    items: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+    def add(self, name: str, applied: bool, detail: str) -> None:
+        self.items[name] = {"applied": applied, "detail": detail}
+
+    def lines(self) -> list[str]:
+        return [f"{name:14s} {'applied' if v['applied'] else 'not applied'}: {v['detail']}"
+                for name, v in self.items.items()]
+
+
+def apply_realtime(settings: dict[str, Any], enable: bool = True) -> RealtimeReport:
+    """SCHED_FIFO, CPU affinity, locked memory, GC frozen, GIL switch interval: each applied
+    where the process is allowed, reported either way; none is required."""
+    rep = RealtimeReport()
+    if not enable:
+        for name in ("sched_fifo", "cpu_affinity", "lock_memory"):
+            rep.add(name, False, "lockstep run: no real-time pacing")
+    else:
+        prio = int(settings.get("sched_fifo_priority", 80))
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
+            rep.add("sched_fifo", True, f"priority {prio} on the control thread")
+        except (PermissionError, OSError, AttributeError) as exc:
+            rep.add("sched_fifo", False, f"{exc} (needs root, CAP_SYS_NICE or an rtprio limit)")
+        cpus = [c for c in settings.get("cpu_affinity", []) if c < (os.cpu_count() or 1)]
+        if not settings.get("cpu_affinity"):
+            rep.add("cpu_affinity", False, "none configured")
+        elif not cpus:
+            rep.add("cpu_affinity", False, f"CPUs {settings['cpu_affinity']} do not exist here")
+        else:
+            try:
+                os.sched_setaffinity(0, cpus)
+                rep.add("cpu_affinity", True, f"control thread on CPU {cpus}")
+            except (OSError, AttributeError) as exc:
+                rep.add("cpu_affinity", False, str(exc))
+        if settings.get("lock_memory", True):
+            rep.add("lock_memory", *_mlockall())
+        else:
+            rep.add("lock_memory", False, "disabled in config")
+    gc.collect()
+    gc.freeze()
+    gc.disable()
+    rep.add("gc", True, "collected, frozen and disabled inside the loop")
+    sys.setswitchinterval(0.0005)
+    rep.add("switch_interval", True, "GIL switch interval 0.5 ms")
+    return rep
+
+
+def release_realtime() -> None:
+    gc.enable()
+    gc.unfreeze()
+    try:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    except (OSError, AttributeError):
+        pass
+
+
+def _mlockall() -> tuple[bool, str]:
+    libc_name = ctypes.util.find_library("c")
+    if not libc_name:
+        return False, "libc not found"
+    libc = ctypes.CDLL(libc_name, use_errno=True)
+    MCL_CURRENT, MCL_FUTURE = 1, 2
+    if libc.mlockall(MCL_CURRENT | MCL_FUTURE) != 0:
+        err = ctypes.get_errno()
+        return False, f"mlockall failed: {os.strerror(err)} (RLIMIT_MEMLOCK or CAP_IPC_LOCK)"
+    return True, "mlockall(MCL_CURRENT | MCL_FUTURE)"
