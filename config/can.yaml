@@ -7,8 +7,18 @@ can:
   budget_warn: 0.70            # bus time per cycle as a fraction of the period: warn above
   budget_refuse: 0.90          # refuse to start above
   log_format: asc              # CAN log of every run: asc | log (candump) | blf
-  sdo_timeout_s: 0.5
-  boot_timeout_s: 5.0
+  sdo_timeout_s: 0.5           # every SDO request of commissioning waits this long for its answer
+  boot_timeout_s: 5.0          # boot-up / heartbeat / SDO answer of every node within this
+  state_timeout_s: 1.0         # an NMT or CiA 402 state change (and 0x6061) must show within this
+  master_node_id: 127          # the master's node id: it produces heartbeat 0x700 + this id
+  stale_cycles: 3              # a leg whose sync TPDOs are older than this many cycles is "stale"
+  log_flush_s: 0.5             # the CAN log is written by a background thread this often (0: at close)
+  # Checked at commissioning against 0x1000 and 0x1018 (0 = not checked). The defaults are the
+  # emulator's (config/eds/stewart_hil_emulator.eds): device type = CiA 402 servo drive.
+  identity:
+    device_type: 0x00020192
+    vendor_id: 0x5348494C      # "SHIL": the emulator, not a CiA-assigned vendor id
+    product_code: 0x00414B44   # "AKD"
   # Default mapping at 1 Mbit/s and 1.57 ms: SYNC + 6 x RPDO(2 B) + 6 x TPDO(4 B) = 68.5 %.
   # Each entry: [index, subindex, bits]. transmission 1 = every SYNC, 255 = on change (event).
   pdo:

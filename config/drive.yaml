@@ -19,3 +19,15 @@ drive:
   lockstep_timeout_s: 2.0      # the same watchdog in lockstep (the rig's time moves only on SYNC)
   following_error_m: 0.02      # |leg - commanded| limit in velocity mode (CSV) -> fault
   over_torque_periods: 200     # torque at the peak limit for this many periods -> fault
+  # The emulator's own velocity loop (mode 9, CSV), a PI on motor speed run once per SYNC period
+  # (a real AKD runs it at 16 kHz; here it sees the period-sampled, noisy velocity actual).
+  # Torque = kp (w* - w) + kp ki integral(w* - w) dt, limited to 0x6072 (peak torque by default).
+  # With ~25 kg reflected rotor inertia per leg (1.6e-5 kg m^2 at 5 mm lead) plus the platform's
+  # share, kp 0.0025 N m s/rad is ~3900 N s/m at the leg: a crossover near 20 Hz.
+  velocity_loop:
+    kp_nm_s_per_rad: 0.0025
+    ki_per_s: 20.0
+  # Quick stop (controlword bit 2 low in operation enabled): the drive brakes with its velocity
+  # loop to standstill, then goes to switch on disabled (CiA 402 quick stop option code 2).
+  quick_stop_standstill_mps: 0.005   # leg speed below which the quick stop is complete
+  quick_stop_max_s: 0.5              # ... or after this long at the latest

@@ -26,6 +26,18 @@ rig:
   # Plant integration.
   max_substep_s: 0.00025       # fixed internal steps of at most this length per control period
   integrator: implicitfast      # MuJoCo integrator: implicitfast | RK4 | Euler | implicit
+  # Numerics of the MuJoCo plant, not physics (docs/rig.md, "Stick-slip" and "End stops").
+  engine:
+    # Impedance d of the legs' friction constraint (MuJoCo solimpfriction, d_min = d_max).
+    # Creep of a stuck leg under a sustained sub-breakaway force is about
+    # (1 - d) / d * a0 * timeconst / 2 (a0: the acceleration the net force would give).
+    friction_impedance: 0.9999
+    # Impedance d of the end-stop (tendon range) constraint (solimplimit, d_min = d_max).
+    stop_impedance: 0.9999
+    # Time constant of both constraints (solref), in units of max_substep_s (MuJoCo needs >= 2).
+    timeconst_substeps: 2.0
+    stop_dampratio: 1.0          # damping ratio of the end stops (1 = no bounce)
+    solver_tolerance: 1.0e-10    # MuJoCo Newton solver tolerance
   # Hard end stops of the legs (mechanical), metres of leg length.
   hard_stop_min_m: 0.645
   hard_stop_max_m: 0.955

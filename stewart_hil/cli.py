@@ -86,6 +86,53 @@ def cmd_rig(args: argparse.Namespace) -> int:
                    single_cylinder=args.single_cylinder) or 0
 
 
+def _run_opts(args: argparse.Namespace, lockstep_default: bool):  # -> RunOptions
+    from pathlib import Path
+
+    from stewart_hil.runtime.loop import RunOptions
+
+    lockstep = lockstep_default if args.lockstep is None else args.lockstep
+    return RunOptions(trajectory=args.trajectory, controller=args.controller, lockstep=lockstep,
+                      out_dir=Path(args.out) if args.out else None,
+                      dry_run=getattr(args, "dry_run", False),
+                      live=not args.no_live and sys.stdout.isatty(), max_cycles=args.cycles)
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    """The controller against the drives on can.interface/can.channel (a rig process or real
+    drives)."""
+    from stewart_hil.runtime.loop import print_summary, run
+
+    cfg = load(args)
+    opts = _run_opts(args, lockstep_default=bool(cfg["run"]["lockstep"]))
+    result = run(cfg, opts)
+    print_summary(result.summary)
+    print(f"run directory: {result.out_dir}")
+    return result.exit_code
+
+
+def cmd_sim(args: argparse.Namespace) -> int:
+    """The same run with the virtual rig in this process over python-can's virtual bus."""
+    import uuid
+
+    import can
+
+    from drives.rig import Rig
+    from stewart_hil.runtime.loop import print_summary, run
+
+    channel = f"stewart-hil-sim-{uuid.uuid4().hex[:8]}"
+    args.set = list(args.set) + ["can.interface=virtual", f"can.channel={channel}"]
+    cfg = load(args)
+    opts = _run_opts(args, lockstep_default=True)
+    with can.Bus(interface="virtual", channel=channel) as rig_bus, \
+            can.Bus(interface="virtual", channel=channel) as master_bus:
+        with Rig(cfg, rig_bus):
+            result = run(cfg, opts, bus=master_bus)
+    print_summary(result.summary)
+    print(f"run directory: {result.out_dir}")
+    return result.exit_code
+
+
 SUBCOMMANDS: dict[str, tuple[str, Callable[[argparse.ArgumentParser], None], str]] = {}
 
 
@@ -105,6 +152,32 @@ def _setup_rig(p: argparse.ArgumentParser) -> None:
                    help="one drive on the single-cylinder friction rig")
 
 
+def _setup_run(p: argparse.ArgumentParser) -> None:
+    _common(p)
+    _bus_args(p)
+    p.add_argument("--trajectory", default="roll",
+                   help="a name in config/trajectories/ or a YAML file (default roll)")
+    p.add_argument("--controller", default="RJTSC", choices=("RJTSC", "RJSC", "PIDJSC"))
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--lockstep", dest="lockstep", action="store_true", default=None,
+                   help="wait for all TPDOs instead of the clock (deterministic)")
+    g.add_argument("--realtime", dest="lockstep", action="store_false",
+                   help="pace SYNC by the clock")
+    p.add_argument("--out", metavar="DIR", help="run directory (default run.out_dir/<stamp>-...)")
+    p.add_argument("--no-live", action="store_true", help="no live view")
+    p.add_argument("--cycles", type=int, help="stop (smoothly) after this many cycles")
+
+
+def _setup_run_hw(p: argparse.ArgumentParser) -> None:
+    _setup_run(p)
+    p.add_argument("--dry-run", action="store_true",
+                   help="drives stay disabled; torques are computed and recorded, not sent")
+
+
+_register("run", "run a motion against the drives on a CAN interface (real or a rig process)",
+          _setup_run_hw, "stewart_hil.cli:cmd_run")
+_register("sim", "run a motion against the virtual rig in this process (lockstep by default)",
+          _setup_run, "stewart_hil.cli:cmd_sim")
 _register("model-check", "print the home pose, leg lengths, static loads and plant speed",
           _setup_none, "stewart_hil.cli:cmd_model_check")
 _register("rig", "run the virtual rig: six emulated CiA 402 drives on the plant",

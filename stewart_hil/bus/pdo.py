@@ -121,45 +121,56 @@ class PdoLayout:
     node_ids: tuple[int, ...]
 
     @staticmethod
-    def from_config(cfg: "Config") -> "PdoLayout":
-        """Read and check ``can.pdo``; any inconsistency is a one-line ConfigError."""
+    def from_config(cfg: "Config", key: str = "can.pdo",
+                    require: tuple[tuple[str, int], ...] = (
+                        ("rpdo", cia402.OD_TARGET_TORQUE), ("tpdo", cia402.OD_POSITION_ACTUAL))
+                    ) -> "PdoLayout":
+        """Read and check the layout under ``key`` (default ``can.pdo``; another tool may keep its
+        own, e.g. a velocity-mode layout). ``require``: (direction, object) pairs that some
+        synchronous PDO must map. Any inconsistency is a one-line ConfigError."""
         c = cfg["can"]
+        pdo_cfg = cfg.get(key)
         node_ids = tuple(int(n) for n in c["node_ids"])
+        master = int(c["master_node_id"])
+        if master in node_ids:
+            raise cfg.error("can.master_node_id", f"the master's node id {master} is also a "
+                                                  f"drive's (can.node_ids)")
         specs: dict[str, list[PdoSpec]] = {"rpdo": [], "tpdo": []}
         cob_ids: dict[int, str] = {SYNC_COB_ID: "SYNC"}
         for direction in ("rpdo", "tpdo"):
             numbers: set[int] = set()
-            for i, raw in enumerate(c["pdo"][direction]):
-                key = f"can.pdo.{direction}.{i}"
-                spec = _spec(cfg, key, direction, raw)
+            for i, raw in enumerate(pdo_cfg[direction]):
+                k = f"{key}.{direction}.{i}"
+                spec = _spec(cfg, k, direction, raw)
                 if spec.number in numbers:
-                    raise cfg.error(key + ".number", f"{direction.upper()}{spec.number} is "
-                                                     f"given twice")
+                    raise cfg.error(k + ".number", f"{direction.upper()}{spec.number} is "
+                                                   f"given twice")
                 numbers.add(spec.number)
                 for n in node_ids:
                     cob = spec.cob_id(n)
                     if cob > 0x7FF:
-                        raise cfg.error(key + ".cob_base", f"COB-ID 0x{cob:X} of node {n} is "
-                                                           f"not an 11-bit id")
+                        raise cfg.error(k + ".cob_base", f"COB-ID 0x{cob:X} of node {n} is "
+                                                         f"not an 11-bit id")
                     if cob in cob_ids:
-                        raise cfg.error(key + ".cob_base", f"COB-ID 0x{cob:03X} of node {n} "
-                                                           f"collides with {cob_ids[cob]}")
+                        raise cfg.error(k + ".cob_base", f"COB-ID 0x{cob:03X} of node {n} "
+                                                         f"collides with {cob_ids[cob]}")
                     cob_ids[cob] = f"{direction.upper()}{spec.number} of node {n}"
                 specs[direction].append(spec)
-        for n in node_ids:  # the pre-defined service ids must stay free
+        for n in node_ids + (master,):  # the pre-defined service ids must stay free
             for base, name in ((cia402.COB_EMCY, "EMCY"), (cia402.COB_SDO_TX, "SDO"),
                                (cia402.COB_SDO_RX, "SDO"), (cia402.COB_HEARTBEAT, "heartbeat")):
-                if base + n in cob_ids and cob_ids[base + n] != "SYNC":
-                    raise cfg.error("can.pdo", f"{cob_ids[base + n]} uses COB-ID "
-                                               f"0x{base + n:03X}, the {name} id of node {n}")
+                if base + n in cob_ids:
+                    raise cfg.error(key, f"{cob_ids[base + n]} uses COB-ID 0x{base + n:03X}, "
+                                         f"the {name} id of node {n}")
         layout = PdoLayout(tuple(specs["rpdo"]), tuple(specs["tpdo"]), node_ids)
-        if not any(s.maps(cia402.OD_TARGET_TORQUE) and s.synchronous for s in layout.rpdos):
-            raise cfg.error("can.pdo.rpdo", "no synchronous RPDO maps 0x6071 (target torque)")
-        if not any(s.maps(cia402.OD_POSITION_ACTUAL) and s.synchronous for s in layout.tpdos):
-            raise cfg.error("can.pdo.tpdo", "no synchronous TPDO maps 0x6064 (position actual)")
-        for obj in (cia402.OD_TARGET_TORQUE, cia402.OD_CONTROLWORD):
+        for direction, obj in require:
+            pool = layout.rpdos if direction == "rpdo" else layout.tpdos
+            if not any(s.maps(obj) and s.synchronous for s in pool):
+                raise cfg.error(f"{key}.{direction}", f"no synchronous {direction.upper()} maps "
+                                                      f"0x{obj:04X}")
+        for obj in (cia402.OD_TARGET_TORQUE, cia402.OD_TARGET_VELOCITY, cia402.OD_CONTROLWORD):
             if sum(s.maps(obj) for s in layout.rpdos) > 1:
-                raise cfg.error("can.pdo.rpdo", f"0x{obj:04X} is mapped into more than one RPDO")
+                raise cfg.error(f"{key}.rpdo", f"0x{obj:04X} is mapped into more than one RPDO")
         return layout
 
     @property

@@ -1,0 +1,60 @@
+# The control laws (paper section 3) and the desired motions. Every choice the paper leaves open
+# is a setting here; the reasoning behind each default is in docs/control.md.
+control:
+  # Units in which the paper's gain numbers are read (length unit in metres). Inside the code
+  # everything is SI; a gain g given "per unit" acts as g / unit in SI.
+  units:
+    gain_length_m: 0.001          # Kp in N/mm, Kv in N s/mm (RJTSC, RJSC); PID Kp/Ki/Kd in N/mm...
+    robust_length_m: 1.0          # w1 = (e_dot + S1 e) rho_1 with e_dot in m/s: eps_1 in N m/s
+    adaptation_length_m: 0.001    # s = e_dot + S1 e in mm/s in the adaptation laws (13), (14)
+  # Leg velocity from the leg positions the drives send (0x6064 only in the default PDO map).
+  velocity_filter:
+    kind: alpha_beta              # alpha_beta (critically damped tracker) | difference (filtered)
+    bandwidth_hz: 60.0            # both closed-loop poles at exp(-2 pi f T)
+  # The friction estimators (fast: RJTSC; conservative: RJSC, PIDJSC) share these.
+  friction:
+    velocity: desired             # desired | measured: velocity in sgn(.) and Y_dot of u1 and (13)-(14)
+    sign_band_mps: 0.0005         # smooth sign sat(v / band) within +-band; 0 = hard sign
+    load_range_n: [0.0, 450.0]    # leg loads covered: outer bound Omega_max and conservative set
+    gamma1: [0.5, 0.5, 0.5, 0.5, 0.5, 0.5]        # Coulomb rate, N/mm (adaptation_length_m)
+    gamma2: [10.0, 10.0, 10.0, 10.0, 10.0, 10.0]  # viscous rate, (N s/m) / (m/s * mm)
+  rjtsc:
+    kp: [1.5, 1.5, 1.5, 1.5, 1.5, 1.5]        # N/mm
+    kv: [0.1, 0.1, 0.1, 0.1, 0.1, 0.1]        # N s/mm
+    s1: [10.0, 10.0, 10.0, 10.0, 10.0, 10.0]  # 1/s
+    eps1: 2.0                     # N m/s (robust_length_m)
+    rho0_n: 100.0                 # rho_1 = rho0 + rho_e ||e||: derivation in docs/control.md
+    rho_e_n_per_m: 100000.0
+    load_estimate: applied        # applied: F_L = u - u_f_hat | model: eq. (19) on the nominal model
+    load_filter_s: 0.05           # first-order low-pass of the applied-force load estimate
+    load_min_speed_mps: 0.002     # hold the applied-force estimate while |y_dot_d| is below this
+    pull_rate_per_s: 20.0         # projection branch 3: eps Gamma a = pull_rate (P(theta) - theta)
+  rjsc:
+    kp: [1.5, 1.5, 1.5, 1.5, 1.5, 1.5]        # N/mm
+    kv: [0.1, 0.1, 0.1, 0.1, 0.1, 0.1]        # N s/mm
+    s1: [10.0, 10.0, 10.0, 10.0, 10.0, 10.0]  # 1/s
+    eps1: 2.0                     # N m/s
+    rho0_n: 200.0                 # gravity and dynamics inside the bound (docs/control.md)
+    rho_e_n_per_m: 100000.0
+    actuator_inertia: true        # include the cylinder's own reflected rotor inertia m_a y_ddot_r
+  pid:
+    kp: [100.0, 100.0, 100.0, 100.0, 100.0, 100.0]  # N/mm
+    ki: [10.0, 10.0, 10.0, 10.0, 10.0, 10.0]        # N/(mm s)
+    kd: [5.0, 5.0, 5.0, 5.0, 5.0, 5.0]              # N s/mm
+    integral_limit_n: 300.0       # anti-windup: |Ki integral| clamped; no integration when saturated
+    s1: [10.0, 10.0, 10.0, 10.0, 10.0, 10.0]        # 1/s, s = e_dot + S1 e of its friction estimator
+  # Command limits: the cylinder's peak force (peak torque * 2 pi / lead) times this fraction.
+  force_fraction: 1.0
+  # Workspace check of a desired motion before anything moves.
+  workspace:
+    leg_margin_m: 0.005           # keep y_d within [leg_min_m + margin, leg_max_m - margin]
+    velocity_fraction: 1.0        # of the motor's speed limit at the leg (max_speed_rpm/60 * lead)
+    force_fraction: 1.0           # of the peak force, for the nominal leg force of the motion
+  # Defaults of config/trajectories/*.yaml (each file may override them).
+  trajectory:
+    periods: 2                    # whole periods evaluated after the ramp-in
+    ramp_in_s: 2.0
+    ramp_out_s: 1.0
+    hold_start_s: 0.2
+    hold_end_s: 0.3
+    envelope: quintic             # quintic (C2) | septic (C3)

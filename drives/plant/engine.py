@@ -1,0 +1,312 @@
+"""The MuJoCo core shared by the platform and the single-cylinder rig.
+
+Each cylinder is a site-to-site spatial tendon from base joint i (site ``b{i}``) to top joint i
+(site ``t{i}``), driven by a tendon motor (the axial force u), with
+- tendon armature = the reflected rotor inertia m_r = J_rotor (2 pi / P)^2,
+- tendon damping = the viscous coefficient Fv_i (MuJoCo integrates it implicitly),
+- tendon ``frictionloss`` = the Coulomb/Stribeck level, rewritten before every substep from the
+  friction law (``drives.plant.cylinder``). MuJoCo solves friction loss as a bounded constraint
+  force |f| <= level jointly for all legs, which is stick-slip without switching logic: a leg at
+  rest whose net driving force stays below breakaway gets exactly the force that holds it, with
+  no chattering and no velocity-sign noise; above, the force saturates and the leg slides.
+  The constraint is soft; its impedance is set so hard (rig.engine.*) that the creep under a
+  sustained sub-breakaway force is sub-micrometre per second (docs/rig.md),
+- tendon range = the hard end stops (a stiff, critically damped limit constraint).
+
+The axial load F_L that sets the Coulomb level is the force the leg transmitted to the load
+during the previous substep, F_L = u - u_f - m_r dy_dot/dt (compression positive), with u_f the
+friction constraint force plus the viscous force of that substep: the friction law sees the
+load one substep (<= rig.max_substep_s) late, which breaks the algebraic loop F_L <-> u_f.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, Any
+
+import mujoco
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from drives.plant.cylinder import CoulombNoise, CylinderLaw
+
+if TYPE_CHECKING:
+    from stewart_hil.config.loader import Config
+
+F64 = NDArray[np.float64]
+
+INTEGRATORS = {
+    "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+    "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
+    "RK4": mujoco.mjtIntegrator.mjINT_RK4,
+    "Euler": mujoco.mjtIntegrator.mjINT_EULER,
+}
+
+
+def fmt(x: Any) -> str:
+    """Numbers for MJCF attributes, full precision."""
+    return " ".join(f"{float(v):.17g}" for v in np.atleast_1d(np.asarray(x, dtype=float)))
+
+
+class TendonPlant:
+    """n cylinders as tendons on a MuJoCo body tree given by a subclass (``_world_xml``).
+
+    Subclasses set the body/sites and map poses; this class owns the cylinder physics and the
+    substep loop. Time ``t`` is the sum of the ``dt`` passed to :meth:`advance`.
+    """
+
+    def __init__(self, cfg: "Config", law: CylinderLaw, world_xml: str, *, friction: bool,
+                 integrator: str | None, max_substep: float | None, gravity: float) -> None:
+        rig = cfg["rig"]
+        eng = rig["engine"]
+        self.cfg = cfg
+        self.law = law
+        self.n = law.n
+        self.friction = bool(friction)
+        self.integrator = integrator or rig["integrator"]
+        if self.integrator not in INTEGRATORS:
+            raise ValueError(f"unknown integrator {self.integrator!r}; one of {list(INTEGRATORS)}")
+        self.max_substep = float(max_substep if max_substep is not None else rig["max_substep_s"])
+        if not self.max_substep > 0.0:
+            raise ValueError("max_substep must be > 0")
+        self.stop_min = float(rig["hard_stop_min_m"])
+        self.stop_max = float(rig["hard_stop_max_m"])
+        tc = eng["timeconst_substeps"] * self.max_substep
+        d_fr = eng["friction_impedance"]
+        d_st = eng["stop_impedance"]
+        damping = law.viscous if self.friction else np.zeros(self.n)
+        floss = law.coulomb_offset if self.friction else np.zeros(self.n)
+        tendons = "".join(
+            f'<spatial name="leg{i}" armature="{fmt(law.rotor_mass)}" damping="{fmt(damping[i])}"'
+            f' frictionloss="{fmt(floss[i])}" limited="true"'
+            f' range="{fmt([self.stop_min, self.stop_max])}"'
+            f' solreffriction="{fmt([tc, 1.0])}" solimpfriction="{fmt([d_fr, d_fr, 0.001, 0.5, 2])}"'
+            f' solreflimit="{fmt([tc, eng["stop_dampratio"]])}"'
+            f' solimplimit="{fmt([d_st, d_st, 0.001, 0.5, 2])}">'
+            f'<site site="b{i}"/><site site="t{i}"/></spatial>' for i in range(self.n))
+        actuators = "".join(
+            f'<motor name="motor{i}" tendon="leg{i}" gear="1" ctrllimited="true"'
+            f' ctrlrange="{fmt([-law.peak_force, law.peak_force])}"/>' for i in range(self.n))
+        self.xml = (
+            f'<mujoco model="stewart-hil-rig"><compiler angle="radian"/>'
+            f'<option timestep="{fmt(self.max_substep)}" gravity="0 0 {fmt(-gravity)}"'
+            f' integrator="{self.integrator}" jacobian="dense" tolerance="{fmt(eng["solver_tolerance"])}"/>'
+            f'<worldbody>{world_xml}</worldbody><tendon>{tendons}</tendon>'
+            f'<actuator>{actuators}</actuator></mujoco>')
+        self.model = mujoco.MjModel.from_xml_string(self.xml)
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        m.opt.disableflags |= (mujoco.mjtDisableBit.mjDSBL_CONTACT
+                               | mujoco.mjtDisableBit.mjDSBL_ISLAND)
+        self._h = self.max_substep
+        # Views into MuJoCo's own arrays (stable for the model's lifetime).
+        self._J = self.data.ten_J.reshape(self.n, m.nv)
+        self._floss = m.tendon_frictionloss
+        # Per-leg work arrays of the substep loop.
+        z = np.zeros
+        self._u = z(self.n)      # motor forces held over the interval
+        self._uf = z(self.n)     # u_f of the last substep
+        self._fl = z(self.n)     # F_L used in the last substep
+        self._v = z(self.n)      # leg velocities at the start of the last substep
+        self._w = z(self.n)
+        self._t1 = z(self.n)
+        self._cA = z(self.n)
+        self._mrh = z(self.n)
+        self._one = np.ones(self.n)
+        self._b = damping.copy()
+        # Rows of the law's two multiply-add passes: [|F_L|, v^2] * C + D
+        # = [Fc(F_L), ln g - (v / vs)^2]; exp of the second row is the Stribeck bump g e.
+        self._A = z((2, self.n))
+        self._C = np.vstack([law.coulomb_slope, np.full(self.n, -1.0 / law.stribeck_velocity ** 2)])
+        lng = math.log(law.stribeck_gain) if law.stribeck_gain > 0.0 else -math.inf
+        self._D = np.vstack([law.coulomb_offset, np.full(self.n, lng)])
+        self._noise = CoulombNoise(law)
+        self._noise_factor = np.ones(self.n)
+        self._t = 0.0
+
+    # --- state -------------------------------------------------------------------------------
+    @property
+    def t(self) -> float:
+        return self._t
+
+    def _start(self, qpos: ArrayLike, qvel: ArrayLike) -> None:
+        """Set the state at t = 0 with zero motor force and settle the friction state on it."""
+        d = self.data
+        mujoco.mj_resetData(self.model, d)
+        d.qpos[:] = qpos
+        d.qvel[:] = qvel
+        d.ctrl[:] = 0.0
+        self._t = 0.0
+        self._noise = CoulombNoise(self.law)
+        self._u[:] = 0.0
+        self._uf[:] = 0.0
+        self._fl[:] = 0.0
+        mujoco.mj_forward(self.model, d)
+        np.dot(self._J, d.qvel, out=self._v)
+        if self.friction:
+            self._check_rows()
+            self._set_noise()
+            # A few fixed-point passes (the law's load slope is << 1): the friction force of the
+            # initial state gives F_L, which gives the Coulomb level of the first substep.
+            for _ in range(6):
+                self._floss[:] = self.law.slip_level(self._v, self._fl, self._noise_factor)
+                mujoco.mj_forward(self.model, d)
+                self._uf[:] = self._b * self._v - d.efc_force[:self.n]
+                acc = self._J @ d.qacc
+                self._fl[:] = self._u - self._uf - self.law.rotor_mass * acc
+        self._kinematics()
+
+    def _check_rows(self) -> None:
+        d = self.data
+        fr = mujoco.mjtConstraint.mjCNSTR_FRICTION_TENDON
+        if d.nefc < self.n or not (np.all(d.efc_type[:self.n] == fr)
+                                   and np.array_equal(d.efc_id[:self.n], np.arange(self.n))):
+            raise RuntimeError("unexpected MuJoCo constraint layout: the first rows must be the "
+                               "legs' friction")
+
+    def _set_noise(self) -> None:
+        f = self._noise.factor(self._t)
+        self._noise_factor = f
+        np.multiply(self.law.coulomb_offset, f, out=self._D[0])
+        np.multiply(self.law.coulomb_slope, f, out=self._C[0])
+
+    def _kinematics(self) -> None:
+        """Positions, tendon lengths and Jacobian at the current state (after a step MuJoCo's
+        derived quantities belong to the state before it)."""
+        m, d = self.model, self.data
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        mujoco.mj_tendon(m, d)
+
+    # --- stepping ----------------------------------------------------------------------------
+    def _advance(self, force: F64, dt: float) -> None:
+        dt = float(dt)
+        if not dt > 0.0 or not math.isfinite(dt):
+            raise ValueError(f"dt must be a positive finite interval, got {dt!r}")
+        n = max(1, math.ceil(dt / self.max_substep * (1.0 - 1e-12)))
+        h = dt / n
+        m, d = self.model, self.data
+        if h != self._h:
+            m.opt.timestep = h
+            self._h = h
+        u = self._u
+        np.clip(force, -self.law.peak_force, self.law.peak_force, out=u)
+        if not np.all(np.isfinite(u)):
+            raise ValueError("non-finite force")
+        d.ctrl[:] = u
+        if self.friction:
+            if self._noise.fraction != 0.0:
+                self._set_noise()
+            self._substeps_friction(n, h)
+        else:
+            self._substeps_plain(n, h)
+        self._t += dt
+        self._kinematics()
+
+    def _substeps_plain(self, n: int, h: float) -> None:
+        m, d = self.model, self.data
+        if n > 1:
+            mujoco.mj_step(m, d, n - 1)
+        np.dot(self._J, d.qvel, out=self._t1)
+        mujoco.mj_step(m, d)
+        np.dot(self._J, d.qvel, out=self._v)
+        # F_L = u - m_r dv/dt over the last substep (no friction).
+        np.subtract(self._v, self._t1, out=self._t1)
+        np.multiply(self._t1, self.law.rotor_mass / h, out=self._t1)
+        np.subtract(self._u, self._t1, out=self._fl)
+
+    def _substeps_friction(self, n: int, h: float) -> None:
+        # The hot loop: twelve in-place numpy operations on (n,) arrays per substep.
+        m, d = self.model, self.data
+        step = mujoco.mj_step
+        mult, add, sub = np.multiply, np.add, np.subtract
+        J, qvel = self._J, d.qvel
+        u, fl, t1, w, cA, v = self._u, self._fl, self._t1, self._w, self._cA, self._v
+        A, C, D = self._A, self._C, self._D
+        A0, A1 = A[0], A[1]
+        floss = self._floss
+        k = self.n
+        mrh = self._mrh
+        mrh[...] = self.law.rotor_mass / h
+        one = self._one
+        # F_L of substep j-1 = u + f_c(j-1) - Fv v(j-1) - m_r (v(j) - v(j-1)) / h, with f_c the
+        # friction constraint force: w carries u + (m_r / h - Fv) v(j-1).
+        sub(mrh, self._b, out=cA)
+        mult(v, cA, out=w)
+        add(w, u, out=w)
+        for _ in range(n):
+            np.dot(J, qvel, out=v)            # leg velocities now (J of the last evaluation)
+            add(d.efc_force[:k], w, out=fl)
+            mult(v, mrh, out=t1)
+            sub(fl, t1, out=fl)               # F_L
+            np.abs(fl, out=A0)
+            mult(v, v, out=A1)
+            mult(A, C, out=A)
+            add(A, D, out=A)                  # [Fc(F_L), ln g - (v/vs)^2]
+            np.exp(A1, out=A1)
+            add(A1, one, out=A1)
+            mult(A0, A1, out=floss)           # level = Fc (1 + g exp(-(v/vs)^2))
+            step(m, d)
+            mult(v, cA, out=w)
+            add(w, u, out=w)
+        # u_f of the last substep = Fv v - f_c.
+        mult(v, self._b, out=self._uf)
+        sub(self._uf, d.efc_force[:k], out=self._uf)
+
+    def _advance_torque(self, torque: ArrayLike, dt: float) -> None:
+        t = np.asarray(torque, dtype=float).reshape(self.n)
+        self._advance(t * self.law.force_per_torque, dt)
+
+    # --- read-outs ---------------------------------------------------------------------------
+    def leg_lengths(self) -> F64:
+        """(n,) leg lengths, m."""
+        return self.data.ten_length.copy()
+
+    def leg_velocities(self) -> F64:
+        """(n,) leg velocities, m/s (positive: extending)."""
+        return self._J @ self.data.qvel
+
+    def axial_loads(self) -> F64:
+        """(n,) F_L as the friction law used it in the last substep: the axial force each leg
+        transmitted to its load in the substep before (compression positive), N."""
+        return self._fl.copy()
+
+    def friction_forces(self) -> F64:
+        """(n,) equivalent friction u_f of the last substep (eq. 1: u = F_L + u_f + m_r y_ddot),
+        N; positive when it resists extension."""
+        return self._uf.copy()
+
+    def motor_forces(self) -> F64:
+        """(n,) the saturated axial motor forces u held over the last interval, N."""
+        return self._u.copy()
+
+    def noise_factors(self) -> F64:
+        """(n,) the current Coulomb noise factors 1 + noise_fraction x(t)."""
+        return np.array(self._noise_factor, dtype=float)
+
+    def energy(self) -> float:
+        """Kinetic (platform and reflected rotors) plus gravitational potential energy, J."""
+        m, d = self.model, self.data
+        keep = self._save()
+        mujoco.mj_forward(m, d)
+        mujoco.mj_energyPos(m, d)
+        mujoco.mj_energyVel(m, d)
+        e = float(d.energy[0] + d.energy[1])
+        self._restore(keep)
+        return e
+
+    def _save(self) -> tuple[Any, ...]:
+        """What a side computation (mj_forward, mj_setConst) may overwrite that the next substep
+        reads: the state, the solver's warm start and the last friction constraint forces."""
+        d = self.data
+        efc = d.efc_force[:self.n].copy() if self.friction else None
+        return (d.qpos.copy(), d.qvel.copy(), d.ctrl.copy(), d.time, d.qacc_warmstart.copy(),
+                efc)
+
+    def _restore(self, keep: tuple[Any, ...]) -> None:
+        d = self.data
+        d.qpos[:], d.qvel[:], d.ctrl[:], d.time, d.qacc_warmstart[:], efc = keep
+        self._kinematics()
+        if efc is not None:
+            d.efc_force[:self.n] = efc
+        return float(d.energy[0] + d.energy[1])

@@ -1,0 +1,5 @@
+import sys
+
+from drives.rig.rig import main
+
+sys.exit(main())

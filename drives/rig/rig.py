@@ -1,0 +1,390 @@
+"""The virtual rig: six (or one) emulated drives on one plant, one receive thread on one bus.
+
+One python-can bus, one thread blocking in ``bus.recv(timeout)`` (never busy-waiting: that would
+starve a master in the same process through the GIL). Frames are dispatched by COB-ID through one
+dict; a SYNC advances the plant exactly one interpolation period with the torques that were
+active, samples every leg's encoder (``Scaling.length_to_counts``, velocity plus the rig's seeded
+noise ``rig.velocity_noise_mps``) and hands the samples to the drives, which send their TPDOs and
+activate their latched targets (:meth:`drives.cia402.Drive.on_sync`). The recv timeout doubles as
+the drives' timer: heartbeats and watchdogs run when their deadline passes, even with a silent bus.
+
+All transport details stay behind ``can.Bus``: :func:`run_rig` opens whatever interface the
+configuration or the command line names.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+import signal
+import sys
+import threading
+import time
+from typing import TYPE_CHECKING, Any, Callable, Protocol, Sequence
+
+import can
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from drives.cia402.drive import Drive
+from drives.cia402.od import load_dictionary
+from stewart_hil import cia402
+from stewart_hil.units import Scaling
+
+if TYPE_CHECKING:
+    from stewart_hil.config.loader import Config
+
+logger = logging.getLogger(__name__)
+
+#: Longest block in recv, so that stop() is noticed promptly.
+_MAX_BLOCK_S = 0.05
+
+
+class Plant(Protocol):
+    t: float
+
+    def reset(self, pose: Any = None) -> None: ...
+    def advance(self, motor_torque_nm: ArrayLike, dt: float) -> None: ...
+    def leg_lengths(self) -> NDArray[np.float64]: ...
+    def leg_velocities(self) -> NDArray[np.float64]: ...
+    def axial_loads(self) -> NDArray[np.float64]: ...
+    def pose(self) -> NDArray[np.float64]: ...
+
+
+class Rig:
+    """Emulated drives on node ids ``can.node_ids`` (all six, or the first one with
+    ``single_cylinder``) on ``plant`` (default: the real PlatformPlant / SingleCylinderPlant,
+    imported lazily), talking on ``bus``. The bus stays the caller's (not shut down here).
+
+    ``lockstep`` (default ``run.lockstep``) selects the wall-clock SYNC watchdog
+    ``drive.lockstep_timeout_s`` instead of ``drive.sync_timeout_periods`` periods.
+    """
+
+    def __init__(self, cfg: "Config", bus: can.BusABC, *, single_cylinder: bool = False,
+                 plant: Plant | None = None, lockstep: bool | None = None,
+                 profile: str | None = None, clock: Callable[[], float] = time.monotonic) -> None:
+        self.cfg = cfg
+        self.bus = bus
+        self.single_cylinder = single_cylinder
+        ids = list(cfg["can"]["node_ids"])
+        self.node_ids = ids[:1] if single_cylinder else ids
+        if plant is None:
+            if single_cylinder:
+                from drives.plant.single import SingleCylinderPlant
+                plant = SingleCylinderPlant(cfg)
+            else:
+                from drives.plant.platform import PlatformPlant
+                plant = PlatformPlant(cfg)
+        self.plant = plant
+        self.scaling = Scaling.from_config(cfg)
+        self.velocity_noise = float(cfg["rig"]["velocity_noise_mps"])
+        self._rng = np.random.default_rng(int(cfg["rig"]["seed"]))
+        self._clock = clock
+        self.lock = threading.RLock()
+        eds = cfg.path("drive.eds")
+        self.drives: list[Drive] = []
+        self._msgs: dict[int, can.Message] = {}
+        for n in self.node_ids:
+            d = Drive(n, cfg, self._send, dictionary=load_dictionary(eds, n), clock=clock,
+                      lockstep=lockstep, profile=profile)
+            d.lock = self.lock
+            d.on_handlers_changed = self._mark_dirty
+            d.on_deadline = self._on_deadline
+            self.drives.append(d)
+        self.by_node = {d.node_id: d for d in self.drives}
+        self._torque = np.zeros(len(self.drives))
+        #: frames no drive listens to; frames that were malformed for their service
+        self.unknown_frames = 0
+        self.bad_frames = 0
+        self.errors = 0
+        self.cycles = 0
+        self.sim_time_s = 0.0
+        self._table: dict[int, Callable[[bytes], None]] = {}
+        self._dirty = True
+        self._next_poll = math.inf
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._send_errors = 0
+
+    # -- transmit ----------------------------------------------------------------------------
+
+    def _send(self, cob_id: int, data: bytes) -> None:
+        msg = self._msgs.get(cob_id)
+        if msg is None:
+            msg = self._msgs[cob_id] = can.Message(arbitration_id=cob_id, is_extended_id=False,
+                                                   data=data)
+        else:
+            msg.data = bytearray(data)
+            msg.dlc = len(data)
+        try:
+            self.bus.send(msg)
+        except can.CanError as exc:                    # a full queue must not kill the rig
+            self._send_errors += 1
+            if self._send_errors <= 3:
+                logger.warning("rig: send of 0x%03X failed: %s", cob_id, exc)
+
+    # -- dispatch ----------------------------------------------------------------------------
+
+    def _mark_dirty(self) -> None:
+        self._dirty = True
+
+    def _on_deadline(self, t: float) -> None:
+        if t < self._next_poll:
+            self._next_poll = t
+
+    def _build_table(self) -> None:
+        lists: dict[int, list[Callable[[bytes], None]]] = {}
+        self._sync_cobs = {d.sync_cob for d in self.drives}
+        for d in self.drives:
+            for cob, h in d.handlers.items():
+                if cob in self._sync_cobs or cob == cia402.COB_NMT:
+                    continue
+                lists.setdefault(cob, []).append(h)
+        table: dict[int, Callable[[bytes], None]] = {}
+        for cob, hs in lists.items():
+            table[cob] = hs[0] if len(hs) == 1 else _fan_out(tuple(hs))
+        table[cia402.COB_NMT] = self._on_nmt
+        for cob in self._sync_cobs:
+            table[cob] = self._sync_handler(cob)
+        self._table = table
+        self._dirty = False
+
+    def _on_nmt(self, data: bytes) -> None:
+        for d in self.drives:
+            d.on_nmt(data)
+
+    def _sync_handler(self, cob: int) -> Callable[[bytes], None]:
+        def on_sync(data: bytes) -> None:
+            if len(data) > 1:
+                self.bad_frames += 1
+                return
+            self.sync(cob)
+        return on_sync
+
+    def sync(self, cob: int | None = None) -> None:
+        """One SYNC: advance the plant one period, sample, let the drives run their cycle."""
+        drives = self.drives
+        tq = self._torque
+        for i, d in enumerate(drives):
+            tq[i] = d.torque_nm
+        dt = drives[0].period_s
+        self.plant.advance(tq, dt)
+        self.cycles += 1
+        self.sim_time_s += dt
+        sc = self.scaling
+        counts = sc.length_to_counts(self.plant.leg_lengths()).tolist()
+        v = self.plant.leg_velocities()
+        if self.velocity_noise > 0.0:
+            v = v + self.velocity_noise * self._rng.standard_normal(len(drives))
+        cps = sc.velocity_to_counts_per_s(v).tolist()
+        now = self._clock()
+        if cob is None:
+            for d, c, w in zip(drives, counts, cps):
+                d.on_sync(now, c, w)
+        else:
+            for d, c, w in zip(drives, counts, cps):
+                if d.sync_cob == cob:
+                    d.on_sync(now, c, w)
+
+    def dispatch(self, msg: can.Message) -> None:
+        """Handle one received frame (the receive thread calls this; tests may too)."""
+        if self._dirty:
+            self._build_table()
+        if msg.is_extended_id or msg.is_remote_frame or msg.is_error_frame:
+            self.unknown_frames += 1
+            return
+        h = self._table.get(msg.arbitration_id)
+        if h is None:
+            self.unknown_frames += 1
+            return
+        h(msg.data)
+
+    def poll(self, now: float | None = None) -> None:
+        """Run every drive's timers due at ``now``."""
+        now = self._clock() if now is None else now
+        nxt = math.inf
+        for d in self.drives:
+            t = d.poll(now)
+            if t < nxt:
+                nxt = t
+        self._next_poll = nxt
+
+    # -- life cycle ---------------------------------------------------------------------------
+
+    def boot(self) -> None:
+        """Boot-up message of every drive (start() does this after the thread runs)."""
+        with self.lock:
+            for d in self.drives:
+                d.boot()
+            self._build_table()
+            self.poll()
+
+    def start(self) -> "Rig":
+        if self._thread is not None:
+            raise RuntimeError("rig already started")
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._run, name="stewart-hil-rig", daemon=True)
+        self._thread.start()
+        self.boot()
+        return self
+
+    def stop(self, timeout: float = 2.0) -> None:
+        t = self._thread
+        if t is None:
+            return
+        self._stop.set()
+        t.join(timeout)
+        self._thread = None
+
+    def __enter__(self) -> "Rig":
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    @property
+    def running(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()
+
+    def cpu_time_s(self) -> float:
+        """CPU time used so far by the receive thread (plant included), seconds."""
+        t = self._thread
+        if t is None or t.ident is None:
+            return self._cpu_total
+        try:
+            return time.clock_gettime(time.pthread_getcpuclockid(t.ident))
+        except (OSError, AttributeError, OverflowError):
+            return math.nan
+
+    _cpu_total = 0.0
+
+    def _run(self) -> None:
+        recv = self.bus.recv
+        clock = self._clock
+        lock = self.lock
+        stop = self._stop
+        try:
+            while not stop.is_set():
+                now = clock()
+                if now >= self._next_poll:
+                    with lock:
+                        self.poll(now)
+                wait = self._next_poll - now
+                try:
+                    msg = recv(_MAX_BLOCK_S if wait > _MAX_BLOCK_S else (wait if wait > 0 else 0.0))
+                except (can.CanError, ValueError, OSError) as exc:
+                    if stop.is_set():
+                        break
+                    self.errors += 1
+                    logger.error("rig: receive failed: %s", exc)
+                    time.sleep(0.01)
+                    continue
+                if msg is None:
+                    continue
+                with lock:
+                    try:
+                        self.dispatch(msg)
+                    except Exception:                  # never let one frame kill the rig
+                        self.errors += 1
+                        logger.exception("rig: frame 0x%03X %s failed", msg.arbitration_id,
+                                         bytes(msg.data).hex())
+        finally:
+            self._cpu_total = time.thread_time()
+
+    # -- conveniences -------------------------------------------------------------------------
+
+    def drive(self, node_id: int) -> Drive:
+        return self.by_node[node_id]
+
+    def inject_fault(self, node_id: int, code: int, detail: int = 0) -> None:
+        """Raise fault ``code`` (an EMCY error code) on one node, as the drive would."""
+        self.by_node[node_id].inject_fault(code, detail)
+
+    def counters(self) -> dict[str, int]:
+        out = {"cycles": self.cycles, "unknown_frames": self.unknown_frames,
+               "bad_frames": self.bad_frames, "errors": self.errors,
+               "send_errors": self._send_errors}
+        out["drive_unknown_frames"] = sum(d.unknown_frames for d in self.drives)
+        out["drive_bad_length_frames"] = sum(d.bad_length_frames for d in self.drives)
+        return out
+
+
+def _fan_out(handlers: tuple[Callable[[bytes], None], ...]) -> Callable[[bytes], None]:
+    def all_of(data: bytes) -> None:
+        for h in handlers:
+            h(data)
+    return all_of
+
+
+# ------------------------------------------------------------------------------------------------
+# The rig process
+
+
+def run_rig(cfg: "Config", interface: str, channel: str, single_cylinder: bool = False, *,
+            lockstep: bool | None = None, stop: threading.Event | None = None,
+            ready: Callable[[Rig], None] | None = None) -> int:
+    """Open ``can.Bus(interface=..., channel=...)``, run the rig until SIGINT/SIGTERM (or
+    ``stop`` is set), shut everything down; returns the exit status (0)."""
+    stop = stop or threading.Event()
+    previous: dict[int, Any] = {}
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            previous[sig] = signal.signal(sig, lambda *_: stop.set())
+    try:
+        with can.Bus(interface=interface, channel=channel,
+                     bitrate=int(cfg["can"]["bitrate"])) as bus:
+            rig = Rig(cfg, bus, single_cylinder=single_cylinder, lockstep=lockstep)
+            with rig:
+                d0 = rig.drives[0]
+                print(f"stewart-hil rig: {len(rig.drives)} drive(s), nodes "
+                      f"{','.join(map(str, rig.node_ids))}, on {interface} {channel}; profile "
+                      f"{d0.profile_name}, {'lockstep' if d0.lockstep else 'real-time'} "
+                      f"watchdog; {'single cylinder' if single_cylinder else 'platform'} plant",
+                      flush=True)
+                if ready is not None:
+                    ready(rig)
+                while not stop.wait(0.2):
+                    if not rig.running:
+                        print("stewart-hil rig: receive thread ended", file=sys.stderr)
+                        return 1
+            c = rig.counters()
+            print(f"stewart-hil rig: stopped after {c['cycles']} SYNC cycles "
+                  f"({c['unknown_frames']} unknown, {c['bad_frames']} + "
+                  f"{c['drive_bad_length_frames']} malformed frames)", flush=True)
+    finally:
+        for sig, h in previous.items():
+            signal.signal(sig, h)
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m drives.rig --config FILE --interface socketcan --channel vcan0``."""
+    from stewart_hil.config import load_config
+    from stewart_hil.errors import StewartError
+
+    p = argparse.ArgumentParser(prog="stewart-hil rig", description="run the virtual rig: "
+                                "emulated CiA 402 drives on the plant")
+    p.add_argument("--config", metavar="FILE", help="YAML file merged over the defaults")
+    p.add_argument("--set", metavar="KEY=VALUE", action="append", default=[])
+    p.add_argument("--interface", help="python-can interface; default can.interface")
+    p.add_argument("--channel", help="CAN channel; default can.channel")
+    p.add_argument("--single-cylinder", action="store_true",
+                   help="one drive on the single-cylinder friction rig")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--lockstep", dest="lockstep", action="store_true", default=None,
+                   help="wall-clock SYNC watchdog (drive.lockstep_timeout_s); default run.lockstep")
+    g.add_argument("--real-time", dest="lockstep", action="store_false",
+                   help="SYNC watchdog of drive.sync_timeout_periods periods")
+    args = p.parse_args(argv)
+    try:
+        cfg = load_config(args.config, list(args.set))
+        return run_rig(cfg, args.interface or cfg["can"]["interface"],
+                       args.channel or cfg["can"]["channel"], args.single_cylinder,
+                       lockstep=args.lockstep)
+    except StewartError as exc:
+        print(f"stewart-hil rig: {exc}", file=sys.stderr)
+        return 2
+    except can.CanError as exc:
+        print(f"stewart-hil rig: CAN: {exc}", file=sys.stderr)
+        return 2

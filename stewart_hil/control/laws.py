@@ -1,0 +1,415 @@
+"""The three control laws: RJTSC (paper eqs. 25-27), RJSC (Kim 2000 style) and PIDJSC.
+
+Pure classes: no CAN, no clock, no files. One cycle is ``update(k, y) -> u``: k the row of the
+precomputed :class:`~stewart_hil.trajectory.Table` (the cycle index since the table started), y
+the six measured leg lengths (m); u the six leg forces (N), saturated at the cylinder's limits and
+always finite. Problems never raise inside ``update``: they set bits of ``status`` (see STATUS_*),
+and a non-finite input or result latches a fault whose output is zero force until ``reset``.
+
+Per-cycle internals for recording are in preallocated arrays (``record()`` gives views; copy them
+if you keep them): e, e_dot, y_dot_hat, u1, u2, u, Fc_hat, Fv_hat, F_L_hat, rho.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from stewart_hil.control.filters import VelocityFilter
+from stewart_hil.control.friction import FrictionEstimator, FrictionLaw, sign_band
+from stewart_hil.control.settings import (
+    ControlContext,
+    PIDSettings,
+    RobustSettings,
+    context_from_config,
+)
+
+if TYPE_CHECKING:
+    from stewart_hil.config.loader import Config
+    from stewart_hil.model import Model
+    from stewart_hil.trajectory.table import Table
+
+F64 = NDArray[np.float64]
+
+STATUS_OK = 0
+STATUS_SATURATED = 1        # at least one leg force hit the limit this cycle
+STATUS_TABLE_CLAMPED = 2    # k outside the table: the nearest row was used (hold)
+STATUS_FAULT = 4            # non-finite measurement or result: zero force, latched until reset
+STATUS_NO_TABLE = 8         # update before reset(table): zero force
+
+RECORD_FIELDS = ("e", "e_dot", "y_dot_hat", "u1", "u2", "u", "Fc_hat", "Fv_hat", "F_L_hat",
+                 "rho")
+
+
+class Controller:
+    """Common state: context, table, velocity filter, friction estimator, output buffers."""
+
+    name = "controller"
+
+    def __init__(self, ctx: ControlContext, estimator: FrictionEstimator) -> None:
+        self.ctx = ctx
+        self.T = ctx.period_s
+        self.est = estimator
+        self.filter = VelocityFilter(ctx.filter_kind, ctx.filter_bandwidth_hz, ctx.period_s)
+        self.table: Table | None = None
+        self.status = STATUS_NO_TABLE
+        self.u_max = ctx.force_limit_n
+        self.band = ctx.sign_band_mps
+        self.use_desired_velocity = ctx.friction_velocity == "desired"
+        self.inv_adapt = 1.0 / ctx.adaptation_length_m
+        n = 6
+        self.e = np.zeros(n)
+        self.e_dot = np.zeros(n)
+        self.y_dot_hat = self.filter.v
+        self.u1 = np.zeros(n)
+        self.u2 = np.zeros(n)
+        self.u = np.zeros(n)
+        self.uf = np.zeros(n)
+        self.sgn = np.zeros(n)
+        self.s = np.zeros(n)
+        self.F_L_hat = ctx.initial_load_n.copy()
+        self.rho = np.zeros(())
+        self._a = np.zeros(n)
+        self._b = np.zeros(n)
+        self._zero = np.zeros(n)
+
+    # -- lifecycle ----------------------------------------------------------------------------
+    def reset(self, table: "Table | None" = None, y0: ArrayLike | None = None) -> None:
+        """Bind ``table`` (if given) and restart every state from the fair start: the friction
+        estimates at the nominal law at the nominal static load, the velocity filter at y0
+        (default: the table's first desired leg lengths) with zero velocity, integrators zero."""
+        if table is not None:
+            self.table = table
+        self.status = STATUS_OK if self.table is not None else STATUS_NO_TABLE
+        if y0 is None:
+            y0 = self.table.y_d[0] if self.table is not None else self.ctx.home_legs_m
+        self.filter.reset(np.asarray(y0, dtype=float))
+        self.est.reset(self.ctx.initial_fc_n, self.ctx.initial_fv_nspm)
+        self.F_L_hat[:] = self.ctx.initial_load_n
+        for a in (self.e, self.e_dot, self.u1, self.u2, self.u, self.uf, self.s):
+            a[:] = 0.0
+        self._reset_law()
+
+    def bind(self, table: "Table") -> None:
+        """Switch to another table (e.g. from the move-to-start to the motion) keeping every
+        estimate, filter and integrator state; row 0 of the new table follows."""
+        self.table = table
+        if self.status & STATUS_NO_TABLE:
+            self.status = STATUS_OK
+
+    def _reset_law(self) -> None:
+        pass
+
+    def record(self) -> dict[str, F64]:
+        return {"e": self.e, "e_dot": self.e_dot, "y_dot_hat": self.filter.v, "u1": self.u1,
+                "u2": self.u2, "u": self.u, "Fc_hat": self.est.fc, "Fv_hat": self.est.fv,
+                "F_L_hat": self.F_L_hat, "rho": self.rho}
+
+    @property
+    def fault(self) -> bool:
+        return bool(self.status & STATUS_FAULT)
+
+    # -- the cycle ----------------------------------------------------------------------------
+    def update(self, k: int, y: ArrayLike) -> F64:
+        """Leg forces (N, shape (6,), a new array) for cycle k and measured leg lengths y (m)."""
+        tab = self.table
+        if tab is None:
+            self.status = STATUS_NO_TABLE
+            return self._zero.copy()
+        if self.status & STATUS_FAULT:
+            return self._zero.copy()
+        st = 0
+        n = tab.t.shape[0]
+        if k < 0 or k >= n:
+            k = 0 if k < 0 else n - 1
+            st |= STATUS_TABLE_CLAMPED
+        y = np.asarray(y, dtype=float)
+        if y.shape != (6,) or not math.isfinite(float(y.sum())):
+            self.status = st | STATUS_FAULT
+            self.u[:] = 0.0
+            return self._zero.copy()
+        v = self.filter.update(y)
+        np.subtract(y, tab.y_d[k], out=self.e)
+        np.subtract(v, tab.y_d_dot[k], out=self.e_dot)
+        vf = tab.y_d_dot[k] if self.use_desired_velocity else v
+        sign_band(vf, self.band, self.sgn)
+        np.multiply(self.sgn, self.est.fc, out=self.uf)
+        np.multiply(vf, self.est.fv, out=self._a)
+        self.uf += self._a
+        self._law(k, tab, vf)
+        u = self.u
+        np.add(self.u1, self.u2, out=u)
+        if not math.isfinite(float(u.sum())):
+            self.status = st | STATUS_FAULT
+            u[:] = 0.0
+            return self._zero.copy()
+        umax = self.u_max
+        if float(np.max(np.abs(u))) > umax:
+            np.clip(u, -umax, umax, out=u)
+            st |= STATUS_SATURATED
+        self._after(k, tab, vf)
+        self.status = st
+        return u.copy()
+
+    def _law(self, k: int, tab: "Table", vf: F64) -> None:
+        raise NotImplementedError
+
+    def _after(self, k: int, tab: "Table", vf: F64) -> None:
+        """Adaptation after the command is known (the estimates used in u are this cycle's)."""
+        np.multiply(self.s, self.inv_adapt, out=self._b)
+        self.est.step(self._b, self.sgn, vf, self._load(k, tab))
+
+    def _load(self, k: int, tab: "Table") -> F64 | None:
+        return None
+
+    # -- reporting ----------------------------------------------------------------------------
+    def describe(self) -> dict[str, Any]:
+        """Every setting as used (for compare.json / run.json)."""
+        return {"name": self.name, **self.ctx.describe()}
+
+
+class _Robust(Controller):
+    """The robust term u2 of eq. (27) with rho_1 = rho0 + rho_e ||e||."""
+
+    def __init__(self, ctx: ControlContext, st: RobustSettings, estimator: FrictionEstimator
+                 ) -> None:
+        super().__init__(ctx, estimator)
+        self.st = st
+        self.kp = st.kp_si.copy()
+        self.kv = st.kv_si.copy()
+        self.s1 = st.s1.copy()
+        self.eps = st.eps1
+        self.inv_robust = 1.0 / ctx.robust_length_m
+        self._c = np.zeros(6)
+
+    def _robust(self) -> None:
+        """u2 from s (already in self.s, SI) into self.u2; rho into self.rho."""
+        e = self.e
+        rho = self.st.rho0_n + self.st.rho_e_n_per_m * math.sqrt(float(np.dot(e, e)))
+        self.rho[()] = rho
+        sr = self._c
+        np.multiply(self.s, self.inv_robust, out=sr)
+        ns = math.sqrt(float(np.dot(sr, sr)))
+        if rho * ns >= self.eps:
+            np.multiply(sr, -rho / ns, out=self.u2)
+        else:
+            np.multiply(sr, -rho * rho / self.eps, out=self.u2)
+
+    def practical_stability_radius(self) -> tuple[float, float]:
+        """(R_z, eta_1) of eq. (36) in SI: eta_1 = lambda_min(S1 Kp, Kv) (diagonal gains),
+        R_z = sqrt(eps_1 / (4 eta_1)) with eps_1 in SI (N m/s); z = [e (m), e_dot (m/s)]."""
+        eta = float(min(np.min(self.s1 * self.kp), np.min(self.kv)))
+        eps_si = self.eps * self.ctx.robust_length_m
+        return math.sqrt(eps_si / (4.0 * eta)), eta
+
+    def describe(self) -> dict[str, Any]:
+        d = super().describe()
+        d.update(self.st.describe())
+        rz, eta = self.practical_stability_radius()
+        d["R_z_si"] = rz
+        d["eta1_si"] = eta
+        return d
+
+
+class RJTSC(_Robust):
+    """Robust joint-task space control with the fast friction estimator (eqs. 10-14, 19-27).
+
+    u1 = M0 (y_ddot_d - S1 e_dot) + C0 (y_dot_d - S1 e) + G0 + sgn(v) Fc_hat + V Fv_hat
+         - Kp e - Kv e_dot                                               (eq. 26)
+    u2 = -w1 / ||w1|| rho_1  if ||w1|| >= eps_1,  -w1 rho_1 / eps_1 otherwise,  w1 = s rho_1
+    with s = e_dot + S1 e, M0, C0, G0 from the table row (the nominal model on the desired
+    motion), v the desired or measured leg velocity (setting). The Coulomb set of the fast
+    estimator follows the load estimate F_L_hat: ``applied`` F_L = u - u_f_hat - m_a y_ddot_d of
+    the previous command (eq. 1), low-passed and held while |y_dot_d| is small, or ``model``:
+    eq. (19) on the nominal model along the desired motion (the table's F_L).
+    """
+
+    name = "RJTSC"
+
+    def __init__(self, ctx: ControlContext, st: RobustSettings) -> None:
+        est = FrictionEstimator(ctx.friction, ctx.gamma1, ctx.gamma2, ctx.load_range_n,
+                                ctx.period_s, moving=True, pull_rate_per_s=st.pull_rate_per_s)
+        super().__init__(ctx, st, est)
+        self.ma = ctx.actuator_mass_kg.copy()
+        self._lp = 1.0 - math.exp(-ctx.period_s / st.load_filter_s)
+        self._u_prev = np.zeros(6)
+        self._uf_prev = np.zeros(6)
+        self._ydd_prev = np.zeros(6)
+        self._have_prev = False
+        self._d = np.zeros(6)
+
+    @staticmethod
+    def from_config(cfg: "Config", model: "Model | None" = None) -> "RJTSC":
+        ctx = context_from_config(cfg, model)
+        return RJTSC(ctx, RobustSettings.from_config(cfg, "rjtsc", ctx))
+
+    def _reset_law(self) -> None:
+        self._have_prev = False
+        self._u_prev[:] = 0.0
+
+    def _law(self, k: int, tab: "Table", vf: F64) -> None:
+        e, ed, s1, a, b = self.e, self.e_dot, self.s1, self._a, self._b
+        # s = e_dot + S1 e
+        np.multiply(s1, e, out=self.s)
+        self.s += ed
+        # M0 (y_ddot_d - S1 e_dot)
+        np.multiply(s1, ed, out=a)
+        np.subtract(tab.y_d_ddot[k], a, out=a)
+        np.dot(tab.M0[k], a, out=self.u1)
+        # C0 (y_dot_d - S1 e)
+        np.multiply(s1, e, out=a)
+        np.subtract(tab.y_d_dot[k], a, out=a)
+        np.dot(tab.C0[k], a, out=b)
+        self.u1 += b
+        self.u1 += tab.G0[k]
+        self.u1 += self.uf
+        np.multiply(self.kp, e, out=a)
+        self.u1 -= a
+        np.multiply(self.kv, ed, out=a)
+        self.u1 -= a
+        self._robust()
+
+    def _load(self, k: int, tab: "Table") -> F64:
+        if self.st.load_estimate == "model":
+            self.F_L_hat[:] = tab.F_L[k]
+        return self.F_L_hat
+
+    def _after(self, k: int, tab: "Table", vf: F64) -> None:
+        if self.st.load_estimate == "applied":
+            if self._have_prev:
+                # raw F_L = u_prev - u_f_prev - m_a y_ddot_d_prev (the load on the nut, eq. 1)
+                d = self._d
+                np.subtract(self._u_prev, self._uf_prev, out=d)
+                np.multiply(self.ma, self._ydd_prev, out=self._a)
+                d -= self._a
+                d -= self.F_L_hat
+                d *= self._lp
+                # hold while the desired leg speed is small (stiction: u_f indeterminate)
+                d[np.abs(tab.y_d_dot[k]) < self.st.load_min_speed_mps] = 0.0
+                self.F_L_hat += d
+            self._u_prev[:] = self.u
+            self._uf_prev[:] = self.uf
+            self._ydd_prev[:] = tab.y_d_ddot[k]
+            self._have_prev = True
+        super()._after(k, tab, vf)
+
+
+class RJSC(_Robust):
+    """Robust joint space control (after Kim 2000): the Lyapunov design of RJTSC without the
+    task-space nominal model. Gravity, platform inertia and Coriolis terms are inside the
+    uncertainty bound (a larger rho0); the conservative friction estimator.
+
+    u1 = m_a (y_ddot_d - S1 e_dot) [if actuator_inertia] + sgn(v) Fc_hat + V Fv_hat - Kp e
+         - Kv e_dot,   u2 as in RJTSC with its own rho_1.
+    """
+
+    name = "RJSC"
+
+    def __init__(self, ctx: ControlContext, st: RobustSettings) -> None:
+        est = FrictionEstimator(ctx.friction, ctx.gamma1, ctx.gamma2, ctx.load_range_n,
+                                ctx.period_s, moving=False)
+        super().__init__(ctx, st, est)
+        self.ma = ctx.actuator_mass_kg.copy() if st.actuator_inertia else np.zeros(6)
+
+    @staticmethod
+    def from_config(cfg: "Config", model: "Model | None" = None) -> "RJSC":
+        ctx = context_from_config(cfg, model)
+        return RJSC(ctx, RobustSettings.from_config(cfg, "rjsc", ctx))
+
+    def _law(self, k: int, tab: "Table", vf: F64) -> None:
+        e, ed, s1, a = self.e, self.e_dot, self.s1, self._a
+        np.multiply(s1, e, out=self.s)
+        self.s += ed
+        np.multiply(s1, ed, out=a)
+        np.subtract(tab.y_d_ddot[k], a, out=a)
+        np.multiply(self.ma, a, out=self.u1)
+        self.u1 += self.uf
+        np.multiply(self.kp, e, out=a)
+        self.u1 -= a
+        np.multiply(self.kv, ed, out=a)
+        self.u1 -= a
+        self._robust()
+
+
+class PIDJSC(Controller):
+    """Per-leg PID in joint space with the conservative friction estimator.
+
+    u1 = -(Kp e + Ki integral(e) + Kd e_dot) + sgn(v) Fc_hat + V Fv_hat,  u2 = 0.
+    Anti-windup: the integral is clamped so that |Ki integral| <= integral_limit_n, and it is
+    not integrated on a leg whose previous command saturated in the direction the error drives
+    it (conditional integration). The estimator's error signal is s = e_dot + S1 e (S1 of pid).
+    """
+
+    name = "PIDJSC"
+
+    def __init__(self, ctx: ControlContext, st: PIDSettings) -> None:
+        est = FrictionEstimator(ctx.friction, ctx.gamma1, ctx.gamma2, ctx.load_range_n,
+                                ctx.period_s, moving=False)
+        super().__init__(ctx, est)
+        self.st = st
+        self.kp = st.kp_si.copy()
+        self.ki = st.ki_si.copy()
+        self.kd = st.kd_si.copy()
+        self.s1 = st.s1.copy()
+        self.integral = np.zeros(6)
+        with np.errstate(divide="ignore"):
+            self.i_max = np.where(self.ki > 0, st.integral_limit_n / self.ki, 0.0)
+        self._sat = np.zeros(6)
+
+    @staticmethod
+    def from_config(cfg: "Config", model: "Model | None" = None) -> "PIDJSC":
+        ctx = context_from_config(cfg, model)
+        return PIDJSC(ctx, PIDSettings.from_config(cfg, ctx))
+
+    def _reset_law(self) -> None:
+        self.integral[:] = 0.0
+        self._sat[:] = 0.0
+
+    def _law(self, k: int, tab: "Table", vf: F64) -> None:
+        e, ed, a = self.e, self.e_dot, self._a
+        np.multiply(self.s1, e, out=self.s)
+        self.s += ed
+        # conditional integration: skip legs saturated in the direction -e pushes them
+        np.multiply(e, self.T, out=a)
+        a[self._sat * e < 0.0] = 0.0
+        self.integral += a
+        np.clip(self.integral, -self.i_max, self.i_max, out=self.integral)
+        np.multiply(self.kp, e, out=self.u1)
+        np.multiply(self.ki, self.integral, out=a)
+        self.u1 += a
+        np.multiply(self.kd, ed, out=a)
+        self.u1 += a
+        np.negative(self.u1, out=self.u1)
+        self.u1 += self.uf
+        self.u2[:] = 0.0
+        self.rho[()] = 0.0
+
+    def _after(self, k: int, tab: "Table", vf: F64) -> None:
+        np.sign(self.u, out=self._sat)
+        self._sat[np.abs(self.u) < self.u_max] = 0.0
+        super()._after(k, tab, vf)
+
+    def describe(self) -> dict[str, Any]:
+        d = super().describe()
+        d.update(self.st.describe())
+        return d
+
+
+CONTROLLERS: dict[str, type[Controller]] = {"RJTSC": RJTSC, "RJSC": RJSC, "PIDJSC": PIDJSC}
+
+
+def make_controller(name: str, cfg: "Config", model: "Model | None" = None) -> Controller:
+    """A controller by name (RJTSC, RJSC, PIDJSC), from the configuration and nominal model."""
+    try:
+        cls = CONTROLLERS[name]
+    except KeyError:
+        raise ValueError(f"unknown controller {name!r} (choose {', '.join(CONTROLLERS)})") from None
+    return cls.from_config(cfg, model)  # type: ignore[attr-defined, no-any-return]
+
+
+__all__ = ["CONTROLLERS", "Controller", "FrictionLaw", "PIDJSC", "RECORD_FIELDS", "RJSC",
+           "RJTSC", "STATUS_FAULT", "STATUS_NO_TABLE", "STATUS_OK", "STATUS_SATURATED",
+           "STATUS_TABLE_CLAMPED", "make_controller"]

@@ -1,0 +1,447 @@
+"""Unit tests of the control laws against hand-computed values."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from stewart_hil.config import load_config
+from stewart_hil.control import (
+    PIDJSC,
+    RJSC,
+    RJTSC,
+    STATUS_FAULT,
+    STATUS_NO_TABLE,
+    STATUS_OK,
+    STATUS_SATURATED,
+    STATUS_TABLE_CLAMPED,
+    FrictionEstimator,
+    FrictionLaw,
+    VelocityFilter,
+    make_controller,
+    proj,
+    sign_band,
+    tune_gains,
+)
+from stewart_hil.control.tuning import pid_overrides
+from stewart_hil.model import Model
+from stewart_hil.trajectory import Table, hold, tabulate
+
+T = 0.00157
+
+
+@pytest.fixture(scope="module")
+def cfg():
+    return load_config()
+
+
+@pytest.fixture(scope="module")
+def model(cfg):
+    return Model.from_config(cfg)
+
+
+def synthetic_table(n: int = 5) -> Table:
+    """A table with simple, hand-checkable rows (not a physical motion)."""
+    rng = np.random.default_rng(0)
+    M = np.diag([30.0, 31.0, 32.0, 33.0, 34.0, 35.0]) + 0.5
+    C = 0.2 * np.eye(6) + 0.01 * rng.standard_normal((6, 6))
+    G = np.array([40.0, 41.0, 42.0, 43.0, 44.0, 45.0])
+    y = np.full(6, 0.8) + 0.001 * np.arange(6)
+    yd = np.array([0.0025, -0.004, 0.003, -0.0001, 0.0, 0.005])
+    ydd = np.array([0.1, 0.2, -0.3, 0.0, 0.05, -0.1])
+    rep = lambda a: np.repeat(a[None], n, axis=0)  # noqa: E731
+    return Table(period=T, t=np.arange(n) * T, q_d=np.zeros((n, 6)), q_d_dot=np.zeros((n, 6)),
+                 q_d_ddot=np.zeros((n, 6)), y_d=rep(y), y_d_dot=rep(yd), y_d_ddot=rep(ydd),
+                 M0=rep(M), C0=rep(C), G0=rep(G), J=rep(np.eye(6)), F_L=rep(G + 1.0),
+                 window=np.ones(n, bool), name="synthetic")
+
+
+def alpha_beta_first_velocity(bw_hz: float, delta: np.ndarray) -> np.ndarray:
+    """By hand: after reset at y0 (v = 0), one sample y0 + delta gives v = beta / T * delta."""
+    lam = math.exp(-2 * math.pi * bw_hz * T)
+    return (1 - lam) ** 2 / T * delta
+
+
+# ---------------------------------------------------------------------------------------------
+# Velocity filter, sign
+
+
+def test_alpha_beta_coefficients_and_first_step():
+    f = VelocityFilter("alpha_beta", 60.0, T)
+    lam = math.exp(-2 * math.pi * 60.0 * T)
+    assert f.alpha == pytest.approx(1 - lam**2) and f.beta == pytest.approx((1 - lam) ** 2)
+    f.reset(np.zeros(6))
+    d = np.arange(6) * 1e-5
+    v = f.update(d)
+    assert np.allclose(v, alpha_beta_first_velocity(60.0, d))
+    assert np.allclose(f.p, f.alpha * d)
+
+
+@pytest.mark.parametrize("kind", ["alpha_beta", "difference"])
+def test_velocity_filters_follow_a_ramp(kind):
+    f = VelocityFilter(kind, 60.0, T)
+    vel = np.array([0.01, -0.02, 0.0, 0.05, 0.1, -0.1])
+    f.reset(np.zeros(6))
+    for k in range(1, 400):
+        v = f.update(vel * k * T)
+    assert np.allclose(v, vel, rtol=1e-9, atol=1e-12)
+
+
+def test_difference_filter_first_step():
+    f = VelocityFilter("difference", 60.0, T)
+    f.reset(np.zeros(6))
+    d = np.full(6, 1e-5)
+    a = 1 - math.exp(-2 * math.pi * 60.0 * T)
+    assert np.allclose(f.update(d), a * d / T)
+
+
+def test_sign_band():
+    v = np.array([-1.0, -0.001, -0.0001, 0.0, 0.00025, 0.002])
+    out = np.zeros(6)
+    assert sign_band(v, 0.0, out).tolist() == [-1, -1, -1, 0, 1, 1]
+    assert np.allclose(sign_band(v, 0.0005, out), [-1, -1, -0.2, 0, 0.5, 1])
+
+
+# ---------------------------------------------------------------------------------------------
+# Projection and estimators (hand-computed); property tests are in test_control_projection.py
+
+
+def test_projection_branches_by_hand():
+    lo_t, hi_t, lo_m, hi_m = 100.0, 110.0, 90.0, 200.0
+    # branch 1: inside the moving set, any update passes
+    assert proj([105.0], [3.0], lo_t, hi_t, lo_m, hi_m, 20.0)[0] == 3.0
+    # on the moving bound: still branch 1 (the pull is zero there)
+    assert proj([110.0], [3.0], lo_t, hi_t, lo_m, hi_m, 20.0)[0] == 3.0
+    # branch 3: outside the moving set, pulled back: 3 + 20 (110 - 120) = -197
+    assert proj([120.0], [3.0], lo_t, hi_t, lo_m, hi_m, 20.0)[0] == pytest.approx(-197.0)
+    assert proj([95.0], [-1.0], lo_t, hi_t, lo_m, hi_m, 20.0)[0] == pytest.approx(99.0)
+    # branch 2: on the outer bound with an outward update: stopped; inward: passes
+    assert proj([200.0], [5.0], 0, 1000, lo_m, hi_m, 20.0)[0] == 0.0
+    assert proj([200.0], [-5.0], 0, 1000, lo_m, hi_m, 20.0)[0] == -5.0
+    assert proj([90.0], [-5.0], 0, 1000, lo_m, hi_m, 20.0)[0] == 0.0
+    # branch 3 and 2 together: above Omega_t at the outer bound, net outward -> 0
+    assert proj([200.0], [5000.0], lo_t, hi_t, lo_m, hi_m, 20.0)[0] == 0.0
+
+
+LAW = FrictionLaw(94.0, 0.204, 0.19, 0.22, 142.8, 100.0, 200.0)
+
+
+def test_conservative_estimator_step_by_hand():
+    est = FrictionEstimator(LAW, np.full(6, 0.5), np.full(6, 10.0), (0.0, 450.0), T,
+                            moving=False)
+    assert np.allclose(est.fc_lo_max, 94.0) and np.allclose(est.fc_hi_max, 94.0 + 0.22 * 450)
+    est.reset(np.full(6, 102.7), np.full(6, 142.8))
+    s = np.array([-2.0, 2.0, 0.0, 5.0, -1.0, 1.0])     # mm/s
+    sgn = np.array([1.0, 1.0, 1.0, -1.0, -0.5, 0.0])
+    vel = np.array([0.02, 0.02, 0.0, -0.03, -0.0002, 0.0])
+    est.step(s, sgn, vel, None)
+    # dFc = -T Gamma1 sgn s; dFv = -T Gamma2 v s
+    assert np.allclose(est.fc, 102.7 - T * 0.5 * sgn * s)
+    assert np.allclose(est.fv, 142.8 - T * 10.0 * vel * s)
+    # a leg lagging behind a positive motion (s < 0, sgn > 0) raises its Coulomb estimate
+    assert est.fc[0] > 102.7 and est.fc[1] < 102.7
+
+
+def test_fast_estimator_follows_the_moving_set_by_hand():
+    rate = 20.0
+    est = FrictionEstimator(LAW, np.full(6, 0.5), np.full(6, 10.0), (0.0, 450.0), T,
+                            moving=True, pull_rate_per_s=rate)
+    est.reset(np.full(6, 102.7), np.full(6, 142.8))
+    load = np.full(6, 200.0)   # Omega_t = [132, 138]
+    est.step(np.zeros(6), np.ones(6), np.zeros(6), load)
+    pull = 1 - math.exp(-rate * T)
+    assert np.allclose(est.fc_lo_t, 94 + 0.19 * 200) and np.allclose(est.fc_hi_t, 94 + 0.22 * 200)
+    assert np.allclose(est.fc, 102.7 + pull * (132.0 - 102.7))
+    for _ in range(int(1.0 / T)):                  # 1 s = 20 time constants
+        est.step(np.zeros(6), np.ones(6), np.zeros(6), load)
+    assert np.all((est.fc >= 132.0 - 1e-6) & (est.fc <= 138.0))
+    # the outer bound holds for any load estimate
+    for _ in range(int(1.0 / T)):
+        est.step(np.zeros(6), np.ones(6), np.zeros(6), np.full(6, 5000.0))
+    assert np.allclose(est.fc, 94 + 0.22 * 450)
+
+
+# ---------------------------------------------------------------------------------------------
+# The laws by hand on a synthetic table
+
+
+def _rjtsc(cfg, model, *sets: str) -> RJTSC:
+    c = load_config(sets=list(sets)) if sets else cfg
+    ctrl = RJTSC.from_config(c, model)
+    return ctrl
+
+
+def test_rjtsc_u1_and_u2_by_hand(cfg, model):
+    tab = synthetic_table()
+    ctrl = _rjtsc(cfg, model)
+    y0 = tab.y_d[0] + np.array([5e-5, -1e-4, 0.0, 2e-5, 1e-4, -5e-5])
+    ctrl.reset(tab, y0=y0)
+    d = np.array([1e-6, 0.0, -2e-6, 0.0, 1e-6, 3e-6])
+    y = y0 + d
+    u = ctrl.update(0, y)
+    # by hand
+    v = alpha_beta_first_velocity(60.0, d)
+    e = y - tab.y_d[0]
+    ed = v - tab.y_d_dot[0]
+    S1 = 10.0
+    Kp, Kv = 1.5 / 1e-3, 0.1 / 1e-3           # N/mm, N s/mm in SI
+    vf = tab.y_d_dot[0]                        # desired velocity for the friction terms
+    sg = np.clip(vf / 0.0005, -1, 1)
+    fc0 = 94 + 0.204 * 42.62253698727
+    u1 = (tab.M0[0] @ (tab.y_d_ddot[0] - S1 * ed) + tab.C0[0] @ (tab.y_d_dot[0] - S1 * e)
+          + tab.G0[0] + sg * fc0 + vf * 142.8 - Kp * e - Kv * ed)
+    s = ed + S1 * e
+    rho = 100.0 + 1e5 * np.linalg.norm(e)
+    w1 = s * rho
+    assert np.linalg.norm(w1) < 2.0            # inside the boundary layer here
+    u2 = -w1 * rho / 2.0
+    rec = ctrl.record()
+    assert np.allclose(rec["u1"], u1, rtol=1e-9, atol=1e-9)
+    assert np.allclose(rec["u2"], u2, rtol=1e-9, atol=1e-9)
+    assert np.allclose(u, u1 + u2) and ctrl.status == STATUS_OK
+    assert float(rec["rho"]) == pytest.approx(rho)
+
+
+def test_rjtsc_u2_outside_the_boundary_layer(cfg, model):
+    tab = synthetic_table()
+    ctrl = _rjtsc(cfg, model)
+    ctrl.reset(tab, y0=tab.y_d[0])
+    y = tab.y_d[0] + np.array([0.004, 0.0, 0.0, 0.0, 0.0, -0.003])
+    ctrl.update(0, y)
+    rec = ctrl.record()
+    e = y - tab.y_d[0]
+    ed = alpha_beta_first_velocity(60.0, e) - tab.y_d_dot[0]
+    s = ed + 10.0 * e
+    rho = 100.0 + 1e5 * np.linalg.norm(e)
+    assert np.linalg.norm(s * rho) >= 2.0
+    assert np.allclose(rec["u2"], -s / np.linalg.norm(s) * rho)
+    assert np.linalg.norm(rec["u2"]) == pytest.approx(rho)
+
+
+def test_rjtsc_measured_velocity_and_hard_sign_settings(cfg, model):
+    tab = synthetic_table()
+    ctrl = _rjtsc(cfg, model, "control.friction.velocity=measured",
+                  "control.friction.sign_band_mps=0.0")
+    ctrl.reset(tab, y0=tab.y_d[0])
+    d = np.array([1e-6, -1e-6, 0.0, 2e-6, 0.0, -3e-6])
+    ctrl.update(0, tab.y_d[0] + d)
+    v = alpha_beta_first_velocity(60.0, d)
+    fc0 = 94 + 0.204 * 42.62253698727
+    assert np.allclose(ctrl.uf, np.sign(v) * fc0 + v * 142.8)
+
+
+def test_rjtsc_applied_load_estimate_by_hand(cfg, model):
+    tab = synthetic_table()
+    ctrl = _rjtsc(cfg, model)
+    ctrl.reset(tab, y0=tab.y_d[0])
+    u0 = ctrl.update(0, tab.y_d[0])
+    uf0 = ctrl.uf.copy()
+    fl0 = ctrl.F_L_hat.copy()
+    ctrl.update(1, tab.y_d[1])
+    raw = u0 - uf0 - model.actuator_mass * tab.y_d_ddot[0]
+    a = 1 - math.exp(-T / 0.05)
+    expect = fl0 + a * (raw - fl0)
+    hold_ = np.abs(tab.y_d_dot[1]) < 0.002        # legs 4 and 5 are (nearly) at rest: held
+    expect[hold_] = fl0[hold_]
+    assert hold_.tolist() == [False, False, False, True, True, False]
+    assert np.allclose(ctrl.F_L_hat, expect)
+
+
+def test_rjtsc_model_load_estimate_uses_the_table(cfg, model):
+    tab = synthetic_table()
+    ctrl = _rjtsc(cfg, model, "control.rjtsc.load_estimate=model")
+    ctrl.reset(tab, y0=tab.y_d[0])
+    ctrl.update(0, tab.y_d[0])
+    assert np.allclose(ctrl.F_L_hat, tab.F_L[0])
+    assert np.allclose(ctrl.est.fc_lo_t, 94 + 0.19 * tab.F_L[0])
+    assert np.allclose(ctrl.est.fc_hi_t, 94 + 0.22 * tab.F_L[0])
+
+
+def test_rjsc_by_hand(cfg, model):
+    tab = synthetic_table()
+    ctrl = RJSC.from_config(cfg, model)
+    ctrl.reset(tab, y0=tab.y_d[0])
+    d = np.array([2e-6, 0.0, 0.0, -1e-6, 0.0, 0.0])
+    y = tab.y_d[0] + d
+    ctrl.update(0, y)
+    v = alpha_beta_first_velocity(60.0, d)
+    e, ed = d, v - tab.y_d_dot[0]
+    vf = tab.y_d_dot[0]
+    fc0 = 94 + 0.204 * 42.62253698727
+    ma = model.actuator_mass
+    u1 = (ma * (tab.y_d_ddot[0] - 10 * ed) + np.clip(vf / 0.0005, -1, 1) * fc0 + vf * 142.8
+          - 1500 * e - 100 * ed)
+    s = ed + 10 * e
+    rho = 200.0 + 1e5 * np.linalg.norm(e)
+    rec = ctrl.record()
+    assert np.allclose(rec["u1"], u1)
+    assert np.allclose(rec["u2"], -s * rho * rho / 2.0)
+    # no nominal gravity, no M0/C0: a table with other M0, C0, G0 gives the same u1
+    assert not ctrl.est.moving
+
+
+def test_pid_by_hand_and_anti_windup(cfg, model):
+    tab = synthetic_table(n=4000)
+    ctrl = PIDJSC.from_config(cfg, model)
+    ctrl.reset(tab, y0=tab.y_d[0])
+    e = np.array([1e-4, -1e-4, 0.0, 0.0, 2e-4, 0.0])
+    ctrl.update(0, tab.y_d[0] + e)
+    v = alpha_beta_first_velocity(60.0, e)
+    ed = v - tab.y_d_dot[0]
+    vf = tab.y_d_dot[0]
+    fc0 = 94 + 0.204 * 42.62253698727
+    uf = np.clip(vf / 0.0005, -1, 1) * fc0 + vf * 142.8
+    u1 = -(1e5 * e + 1e4 * (e * T) + 5e3 * ed) + uf      # 100 N/mm, 10 N/(mm s), 5 N s/mm
+    rec = ctrl.record()
+    assert np.allclose(rec["u1"], u1) and np.allclose(rec["u2"], 0.0)
+    # a sustained error: the integral term is clamped at integral_limit_n
+    big = np.full(6, -0.006)
+    for k in range(1, 4000):
+        ctrl.update(k, tab.y_d[k] + big)
+    assert np.allclose(ctrl.ki * ctrl.integral, -300.0)
+
+
+def test_pid_conditional_integration_when_saturated(cfg, model):
+    tab = synthetic_table(n=50)
+    ctrl = PIDJSC.from_config(load_config(sets=["control.force_fraction=0.05"]), model)
+    ctrl.reset(tab, y0=tab.y_d[0])
+    err = np.array([-0.01, 0, 0, 0, 0, 0])            # 10 mm short: Kp e alone is 1000 N
+    for k in range(20):
+        ctrl.update(k, tab.y_d[k] + err)
+    assert ctrl.status & STATUS_SATURATED
+    assert ctrl.integral[0] == pytest.approx(-0.01 * T)   # integrated once, then held
+    assert ctrl.u[0] == pytest.approx(ctrl.u_max)
+
+
+# ---------------------------------------------------------------------------------------------
+# Shared behaviour
+
+
+@pytest.mark.parametrize("name", ["RJTSC", "RJSC", "PIDJSC"])
+def test_saturation_nonfinite_and_table_bounds(cfg, model, name):
+    tab = synthetic_table()
+    ctrl = make_controller(name, cfg, model)
+    assert ctrl.status == STATUS_NO_TABLE
+    assert np.all(ctrl.update(0, tab.y_d[0]) == 0.0)
+    ctrl.reset(tab, y0=tab.y_d[0])
+    u = ctrl.update(0, tab.y_d[0] - 0.05)             # 50 mm error: far beyond the peak force
+    f_peak = 2.76 * 2 * math.pi / 0.005
+    assert np.all(np.abs(u) <= f_peak + 1e-9) and np.max(np.abs(u)) == pytest.approx(f_peak)
+    assert ctrl.status & STATUS_SATURATED
+    ctrl.update(99, tab.y_d[-1])
+    assert ctrl.status & STATUS_TABLE_CLAMPED
+    bad = tab.y_d[0].copy()
+    bad[3] = np.nan
+    u = ctrl.update(2, bad)
+    assert np.all(u == 0.0) and ctrl.status & STATUS_FAULT and ctrl.fault
+    # latched until reset, whatever comes next
+    assert np.all(ctrl.update(3, tab.y_d[3]) == 0.0) and ctrl.fault
+    assert np.all(ctrl.update(3, np.full(6, np.inf)) == 0.0)
+    ctrl.reset()
+    assert not ctrl.fault and np.all(np.isfinite(ctrl.update(0, tab.y_d[0])))
+    assert ctrl.update(1, np.zeros(5)).shape == (6,) and ctrl.fault     # wrong shape
+
+
+def test_fair_start_is_the_same_for_every_controller(cfg, model):
+    tab = tabulate(hold(np.zeros(6), 0.05), model, T)
+    starts = []
+    for name in ("RJTSC", "RJSC", "PIDJSC"):
+        ctrl = make_controller(name, cfg, model)
+        ctrl.reset(tab)
+        starts.append((ctrl.est.fc.copy(), ctrl.est.fv.copy()))
+    fc0 = 94.0 + 0.204 * 42.62253698727                 # the static load per leg at home
+    for fc, fv in starts:
+        assert np.allclose(fc, fc0) and np.allclose(fv, 142.8)
+    # the estimates move during a run and reset() restores the start
+    tab = synthetic_table(n=30)
+    ctrl = make_controller("RJSC", cfg, model)
+    ctrl.reset(tab)
+    for k in range(20):
+        ctrl.update(k, tab.y_d[k] - 1e-4)
+    assert not np.allclose(ctrl.est.fc, fc0)
+    ctrl.reset()
+    assert np.allclose(ctrl.est.fc, fc0)
+
+
+def test_units_settings_scale_the_gains(cfg, model):
+    a = RJTSC.from_config(cfg, model)
+    b = RJTSC.from_config(load_config(sets=["control.units.gain_length_m=1.0"]), model)
+    assert np.allclose(a.kp, 1500.0) and np.allclose(b.kp, 1.5)
+    rz, eta = a.practical_stability_radius()
+    assert eta == pytest.approx(100.0)                  # min(S1 Kp, Kv) = min(15000, 100)
+    assert rz == pytest.approx(math.sqrt(2.0 / 400.0))
+    d = a.describe()
+    for key in ("kp_per_unit", "kp_n_per_m", "rho_1", "units", "coulomb_sign",
+                "initial_estimates", "load_estimate", "projection", "period_s", "R_z_si"):
+        assert key in d
+
+
+def test_bind_keeps_the_state(cfg, model):
+    t1 = tabulate(hold(np.zeros(6), 0.05), model, T)
+    ctrl = make_controller("PIDJSC", cfg, model)
+    ctrl.reset(t1)
+    for k in range(10):
+        ctrl.update(k, t1.y_d[k] + 1e-4)
+    integ = ctrl.integral.copy()
+    ctrl.bind(t1)
+    assert np.allclose(ctrl.integral, integ)
+
+
+def test_bad_control_settings_refused(model):
+    from stewart_hil.errors import ConfigError
+
+    for s, key in [("control.rjtsc.kp=[1, 1, 1, 1, 1, 0]", "control.rjtsc.kp.5"),
+                   ("control.friction.velocity=sideways", "control.friction.velocity"),
+                   ("control.rjtsc.eps1=.nan", "control.rjtsc.eps1"),
+                   ("control.units.gain_length_m=0", "control.units.gain_length_m")]:
+        with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
+            load_config(sets=[s])
+    c = load_config(sets=["control.friction.load_range_n=[100.0, 450.0]"])
+    with pytest.raises(ConfigError, match="static leg load"):
+        RJTSC.from_config(c, model)
+    c = load_config(sets=["control.rjtsc.pull_rate_per_s=1000.0"])
+    with pytest.raises(ConfigError, match="pull rate x period"):
+        RJTSC.from_config(c, model)
+
+
+def test_control_package_is_pure():
+    """No CAN, YAML, files or config loader behind the control laws."""
+    code = ("import sys; import stewart_hil.control; "
+            "bad = [m for m in sys.modules if m.split('.')[0] in ('yaml', 'can', 'canopen', "
+            "'mujoco', 'drives') or m.startswith(('stewart_hil.config', 'stewart_hil.bus', "
+            "'stewart_hil.runtime', 'stewart_hil.trajectory'))]; print(bad); "
+            "sys.exit(1 if bad else 0)")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0, r.stdout + r.stderr
+    src = Path(__file__).resolve().parents[1] / "stewart_hil" / "control"
+    for f in src.glob("*.py"):
+        text = f.read_text()
+        for word in ("import time", "open(", "perf_counter", "import yaml", "import can"):
+            assert word not in text, (f.name, word)
+
+
+# ---------------------------------------------------------------------------------------------
+# Tuning procedure
+
+
+def test_tune_gains_finds_the_minimum_of_a_known_cost_deterministically():
+    target = {"kp": 160.0, "ki": 5.0, "kd": 10.0}
+
+    def cost(g):
+        if g["kd"] > 30:
+            return float("inf")                          # "unstable"
+        return sum(math.log(g[k] / target[k]) ** 2 for k in g)
+
+    r1 = tune_gains(cost, {"kp": 100.0, "ki": 10.0, "kd": 5.0})
+    r2 = tune_gains(cost, {"kp": 100.0, "ki": 10.0, "kd": 5.0})
+    assert r1.gains == r2.gains and r1.evaluations == r2.evaluations
+    assert r1.cost < 0.05 * cost({"kp": 100.0, "ki": 10.0, "kd": 5.0})
+    for k in target:
+        assert abs(math.log(r1.gains[k] / target[k])) < math.log(1.2)
+    assert pid_overrides({"kp": 2.0})[0] == "control.pid.kp=[2.0, 2.0, 2.0, 2.0, 2.0, 2.0]"
+    load_config(sets=pid_overrides(r1.gains))
