@@ -4,7 +4,7 @@
 # Reasoning and sources: docs/friction-identification.md.
 identify:
   node_index: 0                # the drive under test: can.node_ids[node_index]
-  period_s: 0.002              # SYNC period of the protocol (whole ms: an AKD accepts it too)
+  period_s: 0.004              # SYNC period of the protocol (whole ms: an AKD accepts it too)
   # The weight series. The paper used 23.5-26.5 kg, which spans only 29 N of load: the slope of
   # Fc(F_L) is then barely observable. 10-60 kg spans 490 N (10x wider, so a 10x smaller slope
   # error for the same point noise) and stays far inside the motor's peak force (checked).
@@ -20,6 +20,7 @@ identify:
   # lies in the low-speed (Stribeck) regime: measured and plotted, not fitted (fit.min_velocity_mps).
   velocities_mps: [0.005, 0.01, 0.02, 0.05, 0.1, 0.15, 0.2, 0.24]
   repeats: [1, 3, 1, 1, 1, 1, 1, 5]   # lift/lower pairs per speed: one count, or one per speed
+  repeats_series: all          # where the repeats run: all | lightest (other weights: once)
   travel:                      # leg length range the strokes stay in (cylinder: 0.65-0.95 m)
     min_m: 0.66
     max_m: 0.94

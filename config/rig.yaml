@@ -25,7 +25,9 @@ rig:
   velocity_noise_mps: 0.0005
   # Plant integration.
   max_substep_s: 0.00025       # fixed internal steps of at most this length per control period
-  integrator: implicitfast      # MuJoCo integrator: implicitfast | RK4 | Euler | implicit
+  # MuJoCo integrator: Euler (semi-implicit) | implicitfast | implicit | RK4. Euler: the same
+  # accuracy as implicitfast here and 20 % cheaper (docs/rig.md, "Integration").
+  integrator: Euler
   # Numerics of the MuJoCo plant, not physics (docs/rig.md, "Stick-slip" and "End stops").
   engine:
     # Impedance d of the legs' friction constraint (MuJoCo solimpfriction, d_min = d_max).

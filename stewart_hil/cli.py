@@ -113,24 +113,44 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def cmd_sim(args: argparse.Namespace) -> int:
     """The same run with the virtual rig in this process over python-can's virtual bus."""
-    import uuid
+    from stewart_hil.runtime.loop import print_summary
+    from stewart_hil.runtime.sim import simulate
 
-    import can
-
-    from drives.rig import Rig
-    from stewart_hil.runtime.loop import print_summary, run
-
-    channel = f"stewart-hil-sim-{uuid.uuid4().hex[:8]}"
-    args.set = list(args.set) + ["can.interface=virtual", f"can.channel={channel}"]
     cfg = load(args)
-    opts = _run_opts(args, lockstep_default=True)
-    with can.Bus(interface="virtual", channel=channel) as rig_bus, \
-            can.Bus(interface="virtual", channel=channel) as master_bus:
-        with Rig(cfg, rig_bus):
-            result = run(cfg, opts, bus=master_bus)
+    result = simulate(cfg, _run_opts(args, lockstep_default=True))
     print_summary(result.summary)
     print(f"run directory: {result.out_dir}")
     return result.exit_code
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    import time
+    from pathlib import Path
+
+    from rich.console import Console
+    from rich.markdown import Markdown
+
+    from stewart_hil.compare import CONTROLLERS, MOTIONS, compare, markdown_table
+    from stewart_hil.errors import ConfigError
+    from stewart_hil.trajectory import load_trajectory
+
+    cfg = load(args)
+    ctrls = tuple(c.strip() for c in args.controllers.split(",")) if args.controllers \
+        else CONTROLLERS
+    mots = tuple(m.strip() for m in args.motions.split(",")) if args.motions else MOTIONS
+    for c in ctrls:
+        if c not in CONTROLLERS:
+            raise ConfigError("--controllers", c, f"unknown controller (one of "
+                                                  f"{', '.join(CONTROLLERS)})")
+    for m in mots:
+        load_trajectory(m, cfg)    # every motion checked before anything runs
+    out = Path(args.out) if args.out else Path(cfg["run"]["out_dir"]) / (
+        "compare-" + time.strftime("%Y%m%d-%H%M%S"))
+    report = compare(cfg, args.config, args.set, out, ctrls, mots, jobs=args.jobs,
+                     progress=sys.stdout.isatty())
+    Console().print(Markdown(markdown_table(report)))
+    print(f"compare directory: {out}")
+    return 0
 
 
 SUBCOMMANDS: dict[str, tuple[str, Callable[[argparse.ArgumentParser], None], str]] = {}
@@ -178,6 +198,16 @@ _register("run", "run a motion against the drives on a CAN interface (real or a 
           _setup_run_hw, "stewart_hil.cli:cmd_run")
 _register("sim", "run a motion against the virtual rig in this process (lockstep by default)",
           _setup_run, "stewart_hil.cli:cmd_sim")
+def _setup_compare(p: argparse.ArgumentParser) -> None:
+    _common(p)
+    p.add_argument("--controllers", help="comma-separated subset of RJTSC,RJSC,PIDJSC")
+    p.add_argument("--motions", help="comma-separated motions (names in config/trajectories/)")
+    p.add_argument("--out", metavar="DIR", help="output directory")
+    p.add_argument("--jobs", type=int, default=2, help="parallel runs (default 2)")
+
+
+_register("compare", "every controller on every motion against the virtual rig (paper 4.3)",
+          _setup_compare, "stewart_hil.cli:cmd_compare")
 _register("model-check", "print the home pose, leg lengths, static loads and plant speed",
           _setup_none, "stewart_hil.cli:cmd_model_check")
 _register("rig", "run the virtual rig: six emulated CiA 402 drives on the plant",

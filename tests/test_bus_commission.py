@@ -25,6 +25,29 @@ from stewart_hil.errors import CommsError, CommsTimeout, ConfigError
 _channels = itertools.count()
 
 
+OUR_THREADS = ("can-reader", "can-master-heartbeat", "can-log-writer", "stewart-hil-rig")
+
+
+@pytest.fixture(autouse=True)
+def no_leaked_threads_or_buses():
+    """Fail a test that leaves a master/rig thread or a virtual bus of its own behind."""
+    yield
+    import time as _time
+
+    from can.interfaces import virtual
+
+    deadline = _time.monotonic() + 2.0
+    while True:
+        threads = [t.name for t in threading.enumerate() if t.name in OUR_THREADS]
+        buses = [ch for ch, qs in virtual.channels.items()
+                 if str(ch).startswith("test-bus-") and qs]
+        if not (threads or buses) or _time.monotonic() > deadline:
+            break
+        _time.sleep(0.02)
+    assert not threads, f"leaked threads: {threads}"
+    assert not buses, f"leaked virtual buses: {buses}"
+
+
 def cfg_for(*sets: str):
     ch = f"test-bus-commission-{next(_channels)}"
     return load_config(sets=[f"can.channel={ch}", "can.sdo_timeout_s=0.2",

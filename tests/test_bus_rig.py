@@ -9,6 +9,7 @@ to exactly the leg positions the master read.
 from __future__ import annotations
 
 import itertools
+import threading
 
 import can
 import numpy as np
@@ -25,6 +26,29 @@ pytest.importorskip("mujoco", reason="the rig's plant needs the [rig] extra (muj
 
 _ch = itertools.count()
 TPDO_TIMEOUT_S = 2.0   # per cycle; generous on a loaded 2-core machine (lockstep: no deadline)
+
+
+OUR_THREADS = ("can-reader", "can-master-heartbeat", "can-log-writer", "stewart-hil-rig")
+
+
+@pytest.fixture(autouse=True)
+def no_leaked_threads_or_buses():
+    """Fail a test that leaves a master/rig thread or a virtual bus of its own behind."""
+    yield
+    import time as _time
+
+    from can.interfaces import virtual
+
+    deadline = _time.monotonic() + 2.0
+    while True:
+        threads = [t.name for t in threading.enumerate() if t.name in OUR_THREADS]
+        buses = [ch for ch, qs in virtual.channels.items()
+                 if str(ch).startswith("test-bus-") and qs]
+        if not (threads or buses) or _time.monotonic() > deadline:
+            break
+        _time.sleep(0.02)
+    assert not threads, f"leaked threads: {threads}"
+    assert not buses, f"leaked virtual buses: {buses}"
 
 
 def make_cfg(*sets: str):
@@ -201,3 +225,78 @@ def test_garbage_frames_during_the_run_are_counted_and_ignored(setup):
     c = hw.counters
     assert c["bad_length"] == 1 and c["unknown_id"] >= 2
     assert hw.state is Lifecycle.ACTIVE and not m.any_stale
+
+
+def test_non_finite_force_is_never_sent_and_quick_stops(setup):
+    s = setup()
+    hw, rig = s.hw, s.rig
+    hw.configure()
+    hw.activate()
+    with hw.cyclic():
+        for k in range(5):
+            hw.sync()
+            assert hw.wait_tpdos(TPDO_TIMEOUT_S)
+            hw.read()
+            assert hw.write(np.full(6, 50.0))
+        assert all(d.target_torque != 0 for d in rig.drives)
+        hw.sync()
+        assert hw.wait_tpdos(TPDO_TIMEOUT_S)
+        hw.read()
+        f = np.full(6, 50.0)
+        f[4] = np.nan
+        assert hw.write(f) is False
+        assert hw.state is Lifecycle.FAULT and "leg(s) [5]" in hw.fault_reason
+        hw.sync()
+        assert hw.wait_tpdos(TPDO_TIMEOUT_S)
+        m = hw.read()
+    assert [e.kind for e in m.events] == ["command"]
+    with rig.lock:
+        assert all(d.target_torque == 0 for d in rig.drives)   # zero torque went out instead
+        # and the quick stop (controlword 0x0002 by the event RPDO) reached every drive
+        assert all(d.controlword == cia402.CW_QUICK_STOP for d in rig.drives)
+        assert all(d.state in (cia402.State.QUICK_STOP_ACTIVE, cia402.State.SWITCH_ON_DISABLED)
+                   for d in rig.drives)
+
+
+def test_in_loop_enable_and_recovery_never_pause_sync(setup):
+    """request_enable() walks the 402 machine by the event RPDO/TPDO while SYNC keeps running:
+    the way to (re-)enable drives whose SYNC watchdog is a few periods (real-time mode)."""
+    s = setup()
+    hw, rig = s.hw, s.rig
+    hw.configure()
+    events = []
+    with hw.cyclic():
+        hw.request_enable()
+        for k in range(40):
+            hw.sync()
+            assert hw.wait_tpdos(TPDO_TIMEOUT_S)
+            events += hw.read().events
+            hw.write(np.zeros(6))
+            if hw.state is Lifecycle.ACTIVE:
+                break
+        assert hw.state is Lifecycle.ACTIVE, [cia402.state_name(d.statusword)
+                                              for d in rig.drives]
+        enabled_at = k
+        # a fault injected through the emulator's 0x2001 object (an SDO during the loop)
+        hw.sdo_write(2, 0x2001, 0, "u16", cia402.EMCY_FOLLOWING_ERROR, "inject fault")
+        for k in range(10):
+            hw.sync()
+            assert hw.wait_tpdos(TPDO_TIMEOUT_S)
+            events += hw.read().events
+            hw.write(np.zeros(6))
+        assert hw.state is Lifecycle.FAULT
+        assert ("emcy", 2) in {(e.kind, e.node) for e in events}
+        hw.request_enable()
+        for k in range(40):
+            hw.sync()
+            assert hw.wait_tpdos(TPDO_TIMEOUT_S)
+            m = hw.read()
+            hw.write(np.zeros(6))
+            if hw.state is Lifecycle.ACTIVE:
+                break
+        assert hw.state is Lifecycle.ACTIVE and not m.faulted.any()
+    assert enabled_at < 10
+    with rig.lock:
+        assert all(d.state is cia402.State.OPERATION_ENABLED for d in rig.drives)
+        # the drives saw every SYNC: no pause, no watchdog fault
+        assert all(d.sync_count >= rig.cycles for d in rig.drives)

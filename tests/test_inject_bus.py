@@ -282,6 +282,19 @@ def test_delay_in_syncs_rx_is_delivered_after_the_releasing_sync():
         assert w.pending == 1
 
 
+def test_delay_in_syncs_rx_on_the_master_side_released_by_a_sent_sync():
+    peer, w = pair("delay:syncs=1,ids=0x181")       # w is the master: it sends SYNC
+    with peer, w:
+        got = []
+        for c in range(3):
+            w.send(sync())
+            peer.send(msg(0x181, [c]))
+            peer.send(msg(0x182, [c]))
+            got.append([(m.arbitration_id, m.data[0]) for m in drain(w)])
+        assert got == [[(0x182, 0)], [(0x181, 0), (0x182, 1)], [(0x181, 1), (0x182, 2)]]
+        assert ids(drain(peer)) == [SYNC] * 3
+
+
 def test_delay_in_syncs_tx():
     peer, w = pair("delay:syncs=2,ids=0x201,dir=tx")
     with peer, w:
@@ -555,3 +568,41 @@ def test_spec_object_passed_directly():
     peer, w = pair(plan)
     with peer, w:
         assert ids(lockstep_rx(peer, w, 1, nodes=[1, 2])[0]) == [SYNC, 0x182]
+
+
+def test_a_receiving_thread_and_a_sending_thread_stay_deterministic():
+    """canopen's Notifier receives in a thread while the master sends: each direction draws
+    from its own stream, so what is dropped does not depend on the interleaving."""
+    import threading
+
+    def run(threaded: bool):
+        peer, w = pair("drop:rate=0.2;dup:rate=0.1", seed=5)
+        with peer, w:
+            rx: list[int] = []
+            stop = threading.Event()
+
+            def reader():
+                while not stop.is_set() or w.pending:
+                    m = w.recv(0.01)
+                    if m is not None:
+                        rx.append(m.data[0] | m.data[1] << 8)
+
+            t = threading.Thread(target=reader) if threaded else None
+            if t:
+                t.start()
+            for i in range(600):
+                peer.send(msg(0x181, i.to_bytes(2, "little")))
+                w.send(msg(0x201, i.to_bytes(2, "little")))
+            if t:
+                stop.set()
+                t.join(10)
+                rx += [m.data[0] | m.data[1] << 8 for m in drain(w)]
+            else:
+                rx = [m.data[0] | m.data[1] << 8 for m in drain(w)]
+            tx = [m.data[0] | m.data[1] << 8 for m in drain(peer)]
+            by_dir = sorted((e.detail, e.kind, e.cob_id) for e in w.events)
+        return rx, tx, by_dir
+
+    single = run(False)
+    assert run(True) == single
+    assert 0 < len(single[0]) < 700 and 0 < len(single[1]) < 700

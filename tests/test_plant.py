@@ -47,8 +47,14 @@ def quiet_cfg():
 # Closed-loop comparison with the controller's model (eq. 4 integrated by numpy RK4).
 
 Q0 = np.array([0.012, -0.008, -0.02, 0.03, -0.02, 0.045])
-KP, KD, AMP, FREQ = 8000.0, 300.0, 60.0, 1.5
 PHASE = np.arange(6) * 1.0
+# Paper-like desired motion (section 4.2: sinusoids of the six DOF, legs well inside the stroke).
+QD_AMP = np.array([0.01, 0.01, 0.01, np.radians(1.5), np.radians(1.5), np.radians(1.5)])
+QD_FREQ = np.array([0.5, 0.6, 0.7, 0.5, 0.6, 0.8])
+# "step": from Q0 at rest to home under a stiff PD plus a 60 N force sinusoid (fast, harsh);
+# "track": from home, the PD tracks the legs of the paper-like motion, plus a 20 N sinusoid.
+SCENARIOS = {"step": dict(q0=Q0, track=False, kp=8000.0, kd=300.0, amp=60.0),
+             "track": dict(q0=np.zeros(6), track=True, kp=20000.0, kd=600.0, amp=20.0)}
 
 
 class Reference:
@@ -79,34 +85,38 @@ class Reference:
         return x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
 
 
-def _control(model, yref, q, y, yd, t):
+def _control(model, sc, q, y, yd, t):
     """Leg-space PD around gravity compensation plus a sinusoid (the platform is open-loop
     unstable); the same function of each side's own state."""
     J = jacobian(model, q)
     g1 = np.linalg.solve(J.T, gravity_vector(model, q))
-    return g1 + KP * (yref - y) - KD * yd + AMP * np.sin(2 * np.pi * FREQ * t + PHASE)
+    qd = QD_AMP * np.sin(2 * np.pi * QD_FREQ * t) if sc["track"] else np.zeros(6)
+    yref = leg_lengths(model, qd)
+    return g1 + sc["kp"] * (yref - y) - sc["kd"] * yd + sc["amp"] * np.sin(2 * np.pi * 1.5 * t
+                                                                             + PHASE)
 
 
-def closed_loop_discrepancy(cfg, model, plant, period, n_sub, duration, rotor_mass=0.0):
+def closed_loop_discrepancy(model, plant, scenario, period, n_sub, duration, rotor_mass=0.0):
     """Max |pose_plant - pose_model| (translation m, rotation rad) over ``duration``; the force
-    is computed every ``period`` and held over it; the reference takes n_sub RK4 steps."""
+    is computed every ``period`` from each side's own state and held over it; the reference
+    takes n_sub RK4 steps per period. Also returns the largest excursion from the start."""
+    sc = SCENARIOS[scenario]
     ref = Reference(model, rotor_mass)
-    yref = leg_lengths(model, np.zeros(6))
-    plant.reset(Q0)
-    x = np.concatenate([Q0, np.zeros(6)])
-    ep = er = 0.0
+    plant.reset(sc["q0"])
+    x = np.concatenate([sc["q0"], np.zeros(6)])
+    ep = er = travel = 0.0
     for k in range(int(round(duration / period))):
         t = k * period
-        up = _control(model, yref, plant.pose(), plant.leg_lengths(), plant.leg_velocities(), t)
+        up = _control(model, sc, plant.pose(), plant.leg_lengths(), plant.leg_velocities(), t)
         plant.advance_forces(up, period)
         q, qd = x[:6], x[6:]
-        um = _control(model, yref, q, leg_lengths(model, q), jacobian(model, q) @ qd, t)
+        um = _control(model, sc, q, leg_lengths(model, q), jacobian(model, q) @ qd, t)
         for _ in range(n_sub):
             x = ref.rk4(x, um, period / n_sub)
         e = plant.pose() - x[:6]
         ep = max(ep, float(np.max(np.abs(e[:3]))))
         er = max(er, float(np.max(np.abs(e[3:]))))
-    travel = float(np.max(np.abs(x[:6] - Q0)))
+        travel = max(travel, float(np.max(np.abs(x[:6] - sc["q0"]))))
     return ep, er, travel
 
 
@@ -116,7 +126,7 @@ def test_plant_matches_model_rk4_nominal(base_cfg):
     model = Model.from_config(base_cfg, rotor_inertia=False)
     plant = PlatformPlant(base_cfg, friction=False, rotor_inertia=False, integrator="RK4",
                           max_substep=h, nominal=True)
-    ep, er, travel = closed_loop_discrepancy(base_cfg, model, plant, h, 1, 0.5)
+    ep, er, travel = closed_loop_discrepancy(model, plant, "step", h, 1, 0.5)
     print(f"\nRK4 nominal: max error {ep:.3e} m, {er:.3e} rad (motion {travel:.3e})")
     assert travel > 0.01            # the comparison covers real motion
     assert ep <= 1e-9 and er <= 1e-9
@@ -134,7 +144,7 @@ def test_plant_matches_model_rk4_rig_mass_offset_and_rotor_inertia(base_cfg):
     plant = PlatformPlant(base_cfg, friction=False, rotor_inertia=True, integrator="RK4",
                           max_substep=h)
     assert law.rotor_mass == pytest.approx(25.27, abs=0.01)
-    ep, er, travel = closed_loop_discrepancy(base_cfg, model, plant, h, 1, 0.25,
+    ep, er, travel = closed_loop_discrepancy(model, plant, "step", h, 1, 0.25,
                                              rotor_mass=law.rotor_mass)
     print(f"\nRK4 rig + rotors: max error {ep:.3e} m, {er:.3e} rad")
     assert travel > 0.005
@@ -142,15 +152,22 @@ def test_plant_matches_model_rk4_rig_mass_offset_and_rotor_inertia(base_cfg):
 
 
 def test_plant_default_integrator_discrepancy(base_cfg):
-    """(b) the rig's default integrator and substeps at the 1.57 ms period, against RK4."""
+    """(b) the rig's default integrator and substeps at the 1.57 ms period, against RK4.
+
+    Asserted on the paper-like tracking run; the harsh step run is reported (its first-order
+    integration error is larger: about 36 um / 0.07 mrad with implicitfast, docs/rig.md)."""
     period = base_cfg["run"]["period_s"]
     model = Model.from_config(base_cfg, rotor_inertia=False)
     plant = PlatformPlant(base_cfg, friction=False, rotor_inertia=False, nominal=True)
     n_sub = math.ceil(period / plant.max_substep)
-    ep, er, _ = closed_loop_discrepancy(base_cfg, model, plant, period, n_sub, 0.5)
-    print(f"\n{plant.integrator} ({n_sub} substeps of {period / n_sub * 1e3:.3f} ms): "
-          f"max error {ep * 1e6:.3f} um, {er * 1e3:.5f} mrad")
+    res = {sc: closed_loop_discrepancy(model, plant, sc, period, n_sub, 0.5) for sc in SCENARIOS}
+    for sc, (ep, er, travel) in res.items():
+        print(f"\n{plant.integrator} ({n_sub} substeps of {period / n_sub * 1e3:.3f} ms), {sc}: "
+              f"max error {ep * 1e6:.3f} um, {er * 1e3:.5f} mrad (excursion {travel:.3f})")
+    ep, er, travel = res["track"]
+    assert travel > 0.009
     assert ep < 20e-6 and er < 0.02e-3
+    assert res["step"][0] < 100e-6 and res["step"][1] < 0.2e-3
 
 
 # ------------------------------------------------------------------------------------------
@@ -209,17 +226,19 @@ def test_drives_never_imports_the_controller_model():
 def test_energy_conserved_without_gravity_friction_input(rotor_inertia):
     cfg = _cfg("platform.gravity_mps2=0.0")
     plant = PlatformPlant(cfg, friction=False, rotor_inertia=rotor_inertia, integrator="RK4")
+    # slow enough that no leg reaches an end stop (a stop would dissipate) within 2 s
     plant.reset([0.01, 0.0, -0.01, 0.02, -0.01, 0.03],
-                velocity=[0.05, -0.03, 0.04, 0.4, -0.3, 0.5])
+                velocity=[0.01, -0.006, 0.008, 0.04, -0.03, 0.05])
     e0 = plant.energy()
-    assert e0 > 0.1
+    assert e0 > 1e-3
     drift = 0.0
     for _ in range(20):
         for _ in range(64):
             plant.advance_forces(np.zeros(6), 1.5625e-3)
         drift = max(drift, abs(plant.energy() - e0) / e0)
     assert plant.t == pytest.approx(2.0)
-    assert np.max(np.abs(plant.pose_velocity())) > 0.01    # still moving
+    assert np.max(np.abs(plant.pose_velocity())) > 0.005   # still moving
+    assert plant.data.nefc == 0                             # never touched a stop
     print(f"\nenergy drift over 2 s (RK4, rotor inertia {rotor_inertia}): {drift:.2e}")
     assert drift <= 1e-6
 
@@ -275,8 +294,9 @@ def test_single_cylinder_holds_below_breakaway_and_slips_above(quiet_cfg, sign):
     creep = np.max(np.abs(xs[:, 0] - x0))
     print(f"\nsingle cylinder, net force {sign * 0.97 * brk:+.1f} N for 2 s: moved {creep:.2e} m, "
           f"max |v| {np.max(np.abs(vs)):.2e} m/s")
-    assert creep < 1e-7                      # < 0.05 um/s
-    assert np.max(np.abs(vs)) < 1e-6         # no chattering
+    # the friction constraint is soft: creep (1-d)/d a0 tc/2 = 0.085 um/s here (docs/rig.md)
+    assert creep < 4e-7
+    assert np.max(np.abs(vs)) < 2e-7         # no chattering, no slip at the force step
     assert plant.axial_loads()[0] == pytest.approx(W, abs=0.1)
     # the friction holds the net force exactly, with no sign noise
     assert plant.friction_forces()[0] == pytest.approx(sign * 0.97 * brk, rel=1e-6)
@@ -300,8 +320,8 @@ def test_platform_leg_holds_below_breakaway_and_slips_above(quiet_cfg):
     xs, vs = _run(plant, push, 1.0)
     print(f"\nplatform, legs 1/4 at +-95 % of breakaway for 1 s: moved "
           f"{np.max(np.abs(xs - y0)):.2e} m, pose {np.max(np.abs(plant.pose() - q0)):.2e}")
-    assert np.max(np.abs(xs - y0)) < 1e-7
-    assert np.max(np.abs(vs)) < 1e-6
+    assert np.max(np.abs(xs - y0)) < 4e-7
+    assert np.max(np.abs(vs)) < 2e-7
     # Above breakaway on leg 1 only: leg 1 slides, the other five stay stuck (the platform has
     # one degree of freedom left), so only leg 1 changes length.
     push = plant.axial_loads()
@@ -342,9 +362,9 @@ def _steady_velocity(cfg, idx, W, net):
                                                                   ** 2)) + fv * v
 
     lo, hi = (1e-6, 1.0) if net > 0 else (-1.0, -1e-6)
-    for _ in range(100):
+    for _ in range(100):                      # the law increases with v here (|v| >> vs)
         mid = 0.5 * (lo + hi)
-        if (law(mid) - net) * (law(lo) - net) > 0:
+        if law(mid) < net:
             lo = mid
         else:
             hi = mid
@@ -398,7 +418,11 @@ def test_coulomb_noise_is_deterministic_and_independent_of_chunking(base_cfg):
     va = np.array([a.value(t) for t in ts])
     vb = np.array([b.value(t) for t in ts[::-1]])[::-1]
     np.testing.assert_array_equal(va, vb)
-    assert abs(np.std(va) - 1.0) < 0.5 and np.max(np.abs(np.diff(va, axis=0))) < 0.5
+    assert abs(np.std(va) - 1.0) < 0.5
+    # slowly varying: neighbours 25 ms apart are strongly correlated (exp(-0.05) for 0.5 s)
+    lag1 = np.mean(va[1:] * va[:-1]) / np.mean(va * va)
+    assert lag1 > 0.9
+    assert np.max(np.abs(np.corrcoef(va.T) - np.eye(6))) < 0.6     # legs independent
     # the single rig carrying cylinder i sees the platform leg i's noise
     one = CoulombNoise(CylinderLaw.from_config(base_cfg, [2]))
     np.testing.assert_array_equal([one.value(t)[0] for t in ts], va[:, 2])

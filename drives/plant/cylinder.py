@@ -154,7 +154,8 @@ class CoulombNoise:
     time grid of ``noise_time / 10`` and interpolated linearly, so the value at plant time t
     does not depend on how the caller chunks time. Cylinder i draws from its own stream
     (seed, i): the single-cylinder rig carrying cylinder i sees the same noise as platform leg i.
-    ``factor(t) = max(1 + noise_fraction x(t), 0.05)`` multiplies Fc.
+    ``factor(t) = max(1 + noise_fraction x(t), 0.05)`` multiplies Fc; the plant holds it over
+    ``hold = noise_time / 100`` (evaluated at multiples of ``hold``), not per substep.
     """
 
     _BLOCK = 256
@@ -162,6 +163,7 @@ class CoulombNoise:
     def __init__(self, law: CylinderLaw) -> None:
         self.fraction = law.noise_fraction
         self.grid = law.noise_time / 10.0
+        self.hold = law.noise_time / 100.0
         self._phi = math.exp(-self.grid / law.noise_time)
         self._sig = math.sqrt(1.0 - self._phi ** 2)
         self._rngs = [np.random.default_rng([law.seed, 1000 + i]) for i in law.legs]

@@ -122,6 +122,8 @@ class TendonPlant:
         self._D = np.vstack([law.coulomb_offset, np.full(self.n, lng)])
         self._noise = CoulombNoise(law)
         self._noise_factor = np.ones(self.n)
+        self._noise_next = 0.0
+        self._fbuf = z(self.n)
         self._t = 0.0
 
     # --- state -------------------------------------------------------------------------------
@@ -165,7 +167,10 @@ class TendonPlant:
                                "legs' friction")
 
     def _set_noise(self) -> None:
-        f = self._noise.factor(self._t)
+        hold = self._noise.hold
+        k = math.floor(self._t / hold)
+        f = self._noise.factor(k * hold)
+        self._noise_next = (k + 1) * hold
         self._noise_factor = f
         np.multiply(self.law.coulomb_offset, f, out=self._D[0])
         np.multiply(self.law.coulomb_slope, f, out=self._C[0])
@@ -189,13 +194,20 @@ class TendonPlant:
         if h != self._h:
             m.opt.timestep = h
             self._h = h
-        u = self._u
-        np.clip(force, -self.law.peak_force, self.law.peak_force, out=u)
-        if not np.all(np.isfinite(u)):
+        force = np.clip(force, -self.law.peak_force, self.law.peak_force, out=self._fbuf)
+        if not math.isfinite(float(force.sum())):
             raise ValueError("non-finite force")
-        d.ctrl[:] = u
         if self.friction:
-            if self._noise.fraction != 0.0:
+            # F_L of the last substep of the previous interval was produced by the previous
+            # motor force: w = u_old + (m_r / h - Fv) v (see _substeps_friction).
+            self._mrh[...] = self.law.rotor_mass / h
+            np.subtract(self._mrh, self._b, out=self._cA)
+            np.multiply(self._v, self._cA, out=self._w)
+            np.add(self._w, self._u, out=self._w)
+        self._u[:] = force
+        d.ctrl[:] = force
+        if self.friction:
+            if self._noise.fraction != 0.0 and self._t >= self._noise_next:
                 self._set_noise()
             self._substeps_friction(n, h)
         else:
@@ -226,14 +238,10 @@ class TendonPlant:
         A0, A1 = A[0], A[1]
         floss = self._floss
         k = self.n
-        mrh = self._mrh
-        mrh[...] = self.law.rotor_mass / h
-        one = self._one
-        # F_L of substep j-1 = u + f_c(j-1) - Fv v(j-1) - m_r (v(j) - v(j-1)) / h, with f_c the
-        # friction constraint force: w carries u + (m_r / h - Fv) v(j-1).
-        sub(mrh, self._b, out=cA)
-        mult(v, cA, out=w)
-        add(w, u, out=w)
+        mrh, one = self._mrh, self._one
+        # F_L of substep j-1 = u(j-1) + f_c(j-1) - Fv v(j-1) - m_r (v(j) - v(j-1)) / h, with f_c
+        # the friction constraint force: w carries u(j-1) + (m_r / h - Fv) v(j-1) (set by
+        # _advance for the first substep).
         for _ in range(n):
             np.dot(J, qvel, out=v)            # leg velocities now (J of the last evaluation)
             add(d.efc_force[:k], w, out=fl)
@@ -304,9 +312,11 @@ class TendonPlant:
                 efc)
 
     def _restore(self, keep: tuple[Any, ...]) -> None:
-        d = self.data
-        d.qpos[:], d.qvel[:], d.ctrl[:], d.time, d.qacc_warmstart[:], efc = keep
-        self._kinematics()
+        m, d = self.model, self.data
+        qpos, qvel, ctrl, time, warm, efc = keep
+        d.qpos[:], d.qvel[:], d.ctrl[:], d.time = qpos, qvel, ctrl, time
+        mujoco.mj_forward(m, d)          # derived quantities (and constraint rows) of the state
+        d.qacc_warmstart[:] = warm
         if efc is not None:
             d.efc_force[:self.n] = efc
         return float(d.energy[0] + d.energy[1])

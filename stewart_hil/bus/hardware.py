@@ -153,8 +153,20 @@ class DriveInterface:
                           for spec in self.layout.sync_tpdos
                           if spec.maps(cia402.OD_POSITION_ACTUAL)]
         self._nan = np.full(self.n, np.nan)
+        self._pos_all_seen = False
+        vals = self._rx.values
+        self._sw_tab = vals.get(cia402.OD_STATUSWORD)
+        self._vel_tab = vals.get(cia402.OD_VELOCITY_ACTUAL)
+        self._trq_tab = vals.get(cia402.OD_TORQUE_ACTUAL)
+        self._one_sync_tpdo = all(len(c) == 1 for c in self._rx.leg_sync_cobs)
+        self._leg_cob = [c[0] if c else -1 for c in self._rx.leg_sync_cobs]
         self.fault_reason: str | None = None
         self._closed = False
+        # in-loop enabling (request_enable): last controlword sent per leg and when
+        self._enabling = False
+        self._en_sent: list[int | None] = [None] * self.n
+        self._en_at = [0] * self.n
+        self._en_deadline = 0
 
     # -- properties -----------------------------------------------------------------------------
 
@@ -240,6 +252,38 @@ class DriveInterface:
         self._state = Lifecycle.INACTIVE
         return problems
 
+    def request_enable(self) -> None:
+        """Enable the drives from inside the cyclic loop: from the next ``write()`` on, each cycle
+        sends each drive the controlword that moves it one CiA 402 transition towards operation
+        enabled (by the event RPDO mapping 0x6040), judged on its statusword (the event TPDO
+        mapping 0x6041), with a fault reset where needed; ACTIVE once all are enabled. SYNC never
+        pauses, so no drive's SYNC watchdog can fire meanwhile (``activate()`` pauses it for its
+        SDO round trips). Not done within ``can.state_timeout_s`` of cycles: FAULT."""
+        if self._state not in (Lifecycle.INACTIVE, Lifecycle.FAULT):
+            raise CommsError(f"request_enable() in state {self._state.value}")
+        if not self._event_packers.get(cia402.OD_CONTROLWORD) or self._sw_tab is None:
+            raise CommsError("request_enable() needs an event RPDO mapping 0x6040 and a TPDO "
+                             "mapping 0x6041 (can.pdo)")
+        self._enabling = True
+        self._en_sent = [None] * self.n
+        self._en_at = [self._cycle] * self.n
+        period = float(self.cfg["run"]["period_s"])
+        self._en_deadline = self._cycle + max(10, int(self.cfg["can"]["state_timeout_s"] / period))
+
+    def sdo_read(self, node: int, index: int, subindex: int, fmt: str, what: str = "") -> int:
+        """One SDO upload (``fmt`` u8/i8/u16/i16/u32/i32), with ``can.sdo_timeout_s``; safe in
+        cyclic mode (switches to service mode for the round trip)."""
+        com = self._require_commissioner()
+        with self._service_mode():
+            return com.read(node, index, subindex, fmt, what or f"0x{index:04X}")
+
+    def sdo_write(self, node: int, index: int, subindex: int, fmt: str, value: int,
+                  what: str = "") -> None:
+        """One SDO download; errors are one-line CommsError/CommsTimeout naming node and object."""
+        com = self._require_commissioner()
+        with self._service_mode():
+            com.write(node, index, subindex, fmt, value, what or f"0x{index:04X}")
+
     def close(self) -> list[str]:
         """Disable, NMT stop, stop the heartbeat and the reader, close the CAN log and (if we
         opened it) the bus. Idempotent; safe on every exit path. Returns the problems seen."""
@@ -320,6 +364,8 @@ class DriveInterface:
     def sync(self) -> int:
         """Start a cycle: send SYNC (COB-ID 0x080, no data). Returns the new cycle number."""
         link = self._require_link()
+        if link.cyclic:
+            link.pump(0.0)  # late frames of the last cycle keep that cycle's stamp
         self._cycle += 1
         self._fresh = 0
         self._all_in.clear()
@@ -353,34 +399,42 @@ class DriveInterface:
         if link.cyclic:
             link.pump(0.0)
         cycle = self._cycle
-        rx = self._rx
+        stamp = self._rx.stamp
+        if self._one_sync_tpdo:
+            ages = np.array([cycle - stamp[c] for c in self._leg_cob], dtype=np.int64)
+        else:
+            ages = np.array([cycle - min(stamp[c] for c in cobs)
+                             for cobs in self._rx.leg_sync_cobs], dtype=np.int64)
         sc = self.scaling
-        stamp = rx.stamp
-        ages = np.array([cycle - min(stamp[c] for c in cobs) for cobs in rx.leg_sync_cobs],
-                        dtype=np.int64)
         lengths = sc.counts_to_length(self._pos)
-        if any(stamp[c] < 0 for c in self._pos_cobs):
+        if not self._pos_all_seen:
             never = np.array([stamp[c] < 0 for c in self._pos_cobs])
-            lengths = np.where(never, np.nan, lengths)
-        vals = rx.values
-        vel = vals.get(cia402.OD_VELOCITY_ACTUAL)
-        trq = vals.get(cia402.OD_TORQUE_ACTUAL)
-        sw_list = [self._sw_now(i) for i in range(self.n)]
-        self._check_statuswords(sw_list, cycle)
-        events = []
+            self._pos_all_seen = not never.any()
+            lengths[never] = np.nan
+        sw_tab = self._sw_tab
+        sw_list = list(self._sdo_sw) if sw_tab is None else \
+            [w if w else d for w, d in zip(sw_tab, self._sdo_sw)]
+        if sw_list != self._last_sw:
+            self._check_statuswords(sw_list, cycle)
+        events: tuple[BusEvent, ...] = ()
         q = self._events
-        while q:
-            events.append(q.popleft())
+        if q:
+            got = []
+            while q:
+                got.append(q.popleft())
+            events = tuple(got)
+        vel, trq = self._vel_tab, self._trq_tab
         return Measurement(
             cycle=cycle,
             lengths_m=lengths,
-            velocities_mps=sc.counts_per_s_to_velocity(vel) if vel is not None else self._nan,
-            torques_nm=sc.permille_to_torque(trq) if trq is not None else self._nan,
-            forces_n=sc.permille_to_force(trq) if trq is not None else self._nan,
+            velocities_mps=sc.counts_per_s_to_velocity(vel) if vel is not None
+            else self._nan.copy(),
+            torques_nm=sc.permille_to_torque(trq) if trq is not None else self._nan.copy(),
+            forces_n=sc.permille_to_force(trq) if trq is not None else self._nan.copy(),
             statuswords=np.array(sw_list, dtype=np.int64),
             age_cycles=ages,
             stale=ages > self._stale_cycles,
-            events=tuple(events),
+            events=events,
             lifecycle=self._state,
         )
 
@@ -397,7 +451,7 @@ class DriveInterface:
         tq = self._cmd[cia402.OD_TARGET_TORQUE]
         ok = False
         if not np.isfinite(f).all():
-            bad = [i + 1 for i in np.flatnonzero(~np.isfinite(f))]
+            bad = [int(i) + 1 for i in np.flatnonzero(~np.isfinite(f))]
             msg = f"non-finite force command on leg(s) {bad}: zero torque sent instead"
             self._events.append(BusEvent("command", 0, None, 0, self._cycle, msg))
             tq[:] = [0] * self.n
@@ -411,6 +465,8 @@ class DriveInterface:
         send = link.send
         for p in self._sync_packers:
             send(p.cob_id, p.data())
+        if self._enabling:
+            self._step_enable()
         return ok
 
     def quick_stop(self, reason: str = "quick stop requested") -> None:
@@ -442,6 +498,49 @@ class DriveInterface:
                         self._event_packers.setdefault(e.index, []).append(p)
             link.watch(cia402.COB_EMCY + node, self._on_emcy)
 
+    def _require_commissioner(self) -> Commissioner:
+        if self.commissioner is None:
+            raise CommsError("the drive interface is not configured (call configure())")
+        return self.commissioner
+
+    def _step_enable(self) -> None:
+        """One cycle of request_enable(): a controlword to every drive not yet enabled, sent
+        when it differs from the last one sent to that drive (or that one is 20 cycles old)."""
+        target = cia402.State.OPERATION_ENABLED
+        cws = self._cmd[cia402.OD_CONTROLWORD]
+        packers = self._event_packers[cia402.OD_CONTROLWORD]
+        done = 0
+        for i in range(self.n):
+            state = cia402.decode_state(self._sw_now(i))
+            if state is target:
+                done += 1
+                continue
+            cw = cia402.controlword_towards(state, target)
+            last = self._en_sent[i]
+            if cw == cia402.CW_FAULT_RESET and (last is None or last & cia402.CW_FAULT_RESET_BIT):
+                cw = cia402.CW_DISABLE_VOLTAGE    # bit 7 low first: the reset is its 0 -> 1 edge
+            if cw != last or self._cycle - self._en_at[i] >= 20:
+                cws[i] = cw
+                self._en_sent[i] = cw
+                self._en_at[i] = self._cycle
+                for p in packers:
+                    if p.leg == i:
+                        self.link.send(p.cob_id, p.data())  # type: ignore[union-attr]
+        if done == self.n:
+            self._enabling = False
+            cws[:] = [cia402.CW_ENABLE_OPERATION_CMD] * self.n
+            self._last_sw = [self._sw_now(i) for i in range(self.n)]
+            self.fault_reason = None
+            self._state = Lifecycle.ACTIVE
+        elif self._cycle > self._en_deadline:
+            self._enabling = False
+            i = next(i for i in range(self.n)
+                     if cia402.decode_state(self._sw_now(i)) is not target)
+            self._state = Lifecycle.INACTIVE   # so that the fault latches
+            self._latch_fault(f"node {self.node_ids[i]}: statusword "
+                              f"{cia402.state_name(self._sw_now(i))} did not reach "
+                              f"OPERATION_ENABLED within can.state_timeout_s of cycles")
+
     def _sync_handler(self, dec: TpdoDecoder) -> Callable[[bytearray], None]:
         decode = dec.decode
         cob = dec.cob_id
@@ -458,7 +557,8 @@ class DriveInterface:
         return on_tpdo
 
     def _sw_now(self, i: int) -> int:
-        sw = self._rx.values.get(cia402.OD_STATUSWORD)
+        """Leg ``i``'s statusword: from the TPDO once one arrived, else the last SDO read."""
+        sw = self._sw_tab
         return sw[i] if sw is not None and sw[i] else self._sdo_sw[i]
 
     def _check_statuswords(self, sws: list[int], cycle: int) -> None:

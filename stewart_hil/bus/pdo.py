@@ -4,8 +4,8 @@ Commissioning writes exactly this layout into each drive (0x1400/0x1600 RPDO, 0x
 the cyclic path then packs and unpacks the frame bytes with one precompiled :class:`struct.Struct`
 per PDO, never through canopen's per-variable API (4-5 us per value there, 0.1 us here).
 
-Layout terms: a *PDO spec* is one entry of ``can.pdo.rpdo`` / ``can.pdo.tpdo`` (number, COB-ID base,
-transmission type, mapped entries); it is instantiated once per node with COB-ID
+Layout terms: a *PDO spec* is one entry of ``can.pdo.rpdo`` / ``can.pdo.tpdo`` (number, COB-ID
+base, transmission type, mapped entries); it is instantiated once per node with COB-ID
 ``cob_base + node_id``. Transmission types 0-240 are synchronous (sent on / applied at SYNC), 254 and
 255 are event driven (sent on change).
 """

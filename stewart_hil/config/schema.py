@@ -99,6 +99,7 @@ RULES: dict[str, Rule] = {
     "identify.velocities_mps.*": Rule(gt=0.0, le=10.0),
     "identify.repeats": Rule(any_length=True),
     "identify.repeats.*": Rule(ge=0, le=100),
+    "identify.repeats_series": Rule(choices=("lightest", "all")),
     "identify.travel.*": Rule(gt=0.0, le=20.0),
     "identify.accel_mps2": Rule(gt=0.0, le=100.0),
     "identify.*_s": Rule(ge=0.0, le=3600.0),
@@ -231,5 +232,11 @@ def _check_drive(cfg: Config) -> None:
         raise cfg.error("drive.profile", f"no profile {d['profile']!r} in drive.profiles")
 
 
+def _check_faults(cfg: Config) -> None:
+    from stewart_hil.inject import check_config
+
+    check_config(cfg)
+
+
 CHECKS: list[CheckFn] = [_check_geometry, _check_friction_bounds, _check_motor, _check_rig,
-                         _check_can, _check_drive]
+                         _check_can, _check_drive, _check_faults]

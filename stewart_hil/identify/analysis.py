@@ -237,6 +237,8 @@ class FitResult:
     bounds: dict[str, float]
     slope_margin: float
     viscous_margin: float
+    #: per identified load (N): the mean Coulomb residual sgn(v) (F_f - model) of its points (N)
+    lack_of_fit: dict[float, float] = field(default_factory=dict)
     points: list[Point] = field(default_factory=list)
     low_speed: list[dict[str, Any]] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
@@ -252,12 +254,12 @@ class FitResult:
 
     def coulomb_band(self, load_n: NDArray[np.float64] | float, k: float | None = None
                      ) -> NDArray[np.float64]:
-        """Half-width of the k-sigma prediction band of the Coulomb level at ``load_n``: the
-        parameter uncertainty of a + b F_L plus the scatter of one point about the model."""
+        """Half-width of the k-sigma confidence band of the Coulomb level a + b F_L at
+        ``load_n`` (the parameter uncertainty, covariance of a and b included)."""
         k = self.bound_sigma if k is None else k
         F = np.asarray(load_n, dtype=float)
         c = self.covariance
-        var = c[0, 0] + 2.0 * F * c[0, 1] + F * F * c[1, 1] + self.residual_rms_n ** 2
+        var = c[0, 0] + 2.0 * F * c[0, 1] + F * F * c[1, 1]
         return k * np.sqrt(np.maximum(var, 0.0))
 
     def friction_yaml(self) -> dict[str, Any]:
@@ -290,10 +292,11 @@ class FitResult:
             "load_range_n": [_r(self.load_range_n[0]), _r(self.load_range_n[1])],
             "velocity_range_mps": [_r(self.velocity_range_mps[0]),
                                    _r(self.velocity_range_mps[1])],
-            "bounds_rule": (f"coulomb slope b +- max over the loads of h(F_L)/F_L, h = "
-                            f"{self.bound_sigma:g} sigma of the prediction band of a + b F_L; "
-                            f"viscous Fv +- {self.bound_sigma:g} sqrt(se_Fv^2 + (rms/v_max)^2); "
-                            f"h^2 = var(a + b F_L) + rms^2, rms the fit's residual RMS"),
+            "bounds_rule": (f"coulomb slope b +- max over the identified loads F_L of "
+                            f"(h(F_L) + |lack of fit at F_L|) / F_L, h = {self.bound_sigma:g} "
+                            f"sigma of a + b F_L; viscous Fv +- ({self.bound_sigma:g} se_Fv + "
+                            f"|lack of fit at the fastest speed| / v_max)"),
+            "lack_of_fit_n": {f"{k:g}": _r(v) for k, v in self.lack_of_fit.items()},
             "bound_sigma": self.bound_sigma,
             "slope_margin": _r(self.slope_margin),
             "viscous_margin_ns_per_m": _r(self.viscous_margin),
@@ -369,17 +372,26 @@ def fit_friction(points: Sequence[Point], p: Protocol) -> FitResult:
         bound_sigma=p.fit.bound_sigma, bounds={}, slope_margin=math.nan,
         viscous_margin=math.nan)
     # Moving bounds. The estimator bounds the Coulomb level by [a + b_lo F_L, a + b_hi F_L]
-    # (the paper's structure: a fixed offset, a band that opens with the load). They must hold
-    # the prediction band Fc_hat(F) +- h(F) over the identified loads, i.e.
-    # |b_lim - b| F >= h(F) for every F there: the margin is max h(F) / F over the loads.
-    loads = np.unique(F[F > 0])
-    if loads.size == 0:
+    # (the paper's structure: a fixed offset, a band that opens with the load). The band must
+    # hold the true level a + b F_L at every identified load: the fitted level there is off by
+    # at most h(F) (k sigma of the parameters, their covariance included) plus the lack of fit
+    # (the mean Coulomb residual of that load's points: what the linear law misses), so
+    # |b_lim - b| F >= h(F) + |lof(F)|, i.e. margin = max over the loads of that over F.
+    loads = np.unique(np.round(F, 9))
+    if not (loads > 0).any():
         raise IdentificationError("every fitted load is zero: no moving bounds can be derived")
-    grid = np.linspace(loads.min(), loads.max(), 64)
-    margin = float(np.max(res.coulomb_band(grid) / grid))
-    v_max = float(np.abs(v).max())
-    vmargin = p.fit.bound_sigma * math.sqrt(res.stderr["viscous_ns_per_m"] ** 2
-                                            + (res.residual_rms_n / v_max) ** 2)
+    sres = s * r
+    lof = {float(f): float(np.mean(sres[np.isclose(F, f)])) for f in loads}
+    res.lack_of_fit = lof
+    pos = loads[loads > 0]
+    grid = np.unique(np.concatenate([pos, np.linspace(pos.min(), pos.max(), 64)]))
+    lof_grid = np.interp(grid, pos, [abs(lof[float(f)]) for f in pos])
+    margin = float(np.max((res.coulomb_band(grid) + lof_grid) / grid))
+    speeds = np.abs(v)
+    v_max = float(speeds.max())
+    fast = np.isclose(speeds, v_max, rtol=0.02)
+    lof_v = abs(float(np.mean(r[fast] * s[fast]))) if fast.any() else 0.0
+    vmargin = p.fit.bound_sigma * res.stderr["viscous_ns_per_m"] + lof_v / v_max
     res.slope_margin = margin
     res.viscous_margin = vmargin
     res.bounds = {

@@ -57,6 +57,7 @@ class Protocol:
     extend_lifts: bool
     speeds_mps: tuple[float, ...]
     repeats: tuple[int, ...]      # per speed (same order as speeds_mps)
+    repeats_series: str           # "lightest": the repeats run at the lightest weight only
     travel_min_m: float
     travel_max_m: float
     accel_mps2: float
@@ -128,6 +129,7 @@ class Protocol:
             extend_lifts=bool(p["extend_lifts"]),
             speeds_mps=tuple(float(p["velocities_mps"][i]) for i in order),
             repeats=tuple(int(reps[i]) for i in order),
+            repeats_series=str(p["repeats_series"]),
             travel_min_m=float(p["travel"]["min_m"]),
             travel_max_m=float(p["travel"]["max_m"]),
             accel_mps2=float(p["accel_mps2"]),
@@ -245,8 +247,11 @@ def plan(p: Protocol) -> Plan:
     :func:`check_plan`)."""
     strokes: list[Stroke] = []
     lift_sign = 1 if p.extend_lifts else -1
+    lightest = min(p.weights_kg)
     for si, w in enumerate(p.weights_kg):
-        for speed, reps in zip(p.speeds_mps, p.repeats):
+        repeats = p.repeats if (p.repeats_series == "all" or w == lightest) else \
+            tuple(min(1, r) for r in p.repeats)
+        for speed, reps in zip(p.speeds_mps, repeats):
             length, window = stroke_geometry(p, speed, p.measure_s)
             for r in range(reps):
                 a, b = p.travel_min_m, p.travel_min_m + length
@@ -324,6 +329,7 @@ def describe(plan_: Plan) -> dict[str, Any]:
         "weights_kg": list(p.weights_kg),
         "speeds_mps": list(p.speeds_mps),
         "repeats": list(p.repeats),
+        "repeats_series": p.repeats_series,
         "strokes": len(plan_.strokes),
         "travel_m": [p.travel_min_m, p.travel_max_m],
         "period_s": p.period_s,

@@ -4,8 +4,10 @@
 ``FaultPlan``: dropped, delayed, duplicated or corrupted frames, bus-off, a silent node, an EMCY
 mid-run and a rig kill, each logged with its cycle. See ``docs/faults.md``.
 
-    bus = wrap(can.Bus(interface="virtual", channel="x"), "drop:rate=0.01,ids=0x181-0x186", seed=1)
-    can.Bus(interface="faulty", inner_interface="virtual", channel="x", faults="busoff:at=10,cycles=5")
+    bus = wrap(can.Bus(interface="virtual", channel="x"), "drop:rate=0.01,ids=0x181-0x186",
+               seed=1)
+    bus = can.Bus(interface="faulty", inner_interface="virtual", channel="x",
+                  faults="busoff:at=10,cycles=5")
 """
 
 from stewart_hil.inject.bus import (

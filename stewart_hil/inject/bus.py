@@ -32,7 +32,6 @@ from __future__ import annotations
 import heapq
 import itertools
 import json
-import logging
 import os
 import random
 import signal
@@ -47,8 +46,6 @@ from can import BusABC, BusState, CanInitializationError, CanOperationError, Mes
 
 from stewart_hil.cia402 import error_register_for
 from stewart_hil.inject.spec import FaultPlan, FaultSpec, as_plan, node_cob_ids
-
-LOG = logging.getLogger(__name__)
 
 TX = "tx"
 RX = "rx"
@@ -113,7 +110,7 @@ class _Fault:
     counts, id matcher and window)."""
 
     __slots__ = ("spec", "kind", "rngs", "burst_left", "triggers", "id_set", "id_ranges",
-                 "dirs", "timed", "t_lo", "t_hi")
+                 "dirs", "timed", "t_lo", "t_hi", "c_lo", "c_hi")
 
     def __init__(self, spec: FaultSpec, index: int, seed: int, t0: float) -> None:
         self.spec = spec
@@ -138,12 +135,13 @@ class _Fault:
         self.timed = spec.uses_time
         self.t_lo = t0 + (spec.t or 0.0)
         self.t_hi = t0 + spec.t_until if spec.t_until is not None else float("inf")
+        self.c_lo = spec.at or 0
+        self.c_hi = spec.until if spec.until is not None else float("inf")
 
     def in_window(self, cycle: int, now: float) -> bool:
         if self.timed:
             return self.t_lo <= now < self.t_hi
-        s = self.spec
-        return (s.at is None or cycle >= s.at) and (s.until is None or cycle < s.until)
+        return self.c_lo <= cycle < self.c_hi
 
     def matches(self, arb_id: int) -> bool:
         if self.id_set is not None:
@@ -250,6 +248,7 @@ class FaultyBus(BusABC):
         self._ctrig.sort(key=lambda x: x[:2])
         self._ttrig.sort(key=lambda x: x[:2])
         self._ci = self._ti = 0
+        self._has_timed = bool(self._ttrig) or any(f.timed for f in self._busoffs)
         self._log_file: IO[str] | None = None
         if plan.log_jsonl:
             self._log_file = open(plan.log_jsonl, "a", buffering=1, encoding="utf-8")
@@ -301,8 +300,10 @@ class FaultyBus(BusABC):
                 sync = self._is_sync(msg)
                 if sync:
                     self.cycle += 1
-                self._fire_triggers(now, hooks)
-                self._flush_tx(now, timeout)
+                if self._ci < len(self._ctrig) or self._ti < len(self._ttrig):
+                    self._fire_triggers(now, hooks)
+                if self._tx_heap:
+                    self._flush_tx(now, timeout)
                 if self._busoffs and self._busoff_active(now):
                     self._log("busoff", msg.arbitration_id, "tx refused", now)
                     error = CanOperationError("bus-off (injected fault)")
@@ -311,8 +312,9 @@ class FaultyBus(BusABC):
                     if out is not None:
                         self._emit_tx(out[0], out[1], now, timeout)
                 if sync:
-                    self._release_sync(TX, now, timeout)
-                self._flush_injections(now, timeout)
+                    self._release_sync(now, timeout)
+                if self._inject_after:
+                    self._flush_injections(now, timeout)
         finally:
             self._call_hooks(hooks)
         if error is not None:
@@ -342,21 +344,24 @@ class FaultyBus(BusABC):
                 if self._matches_filters(msg):
                     return msg, True
         while True:
-            hooks: list[Any] = []
-            try:
-                with self._lock:
-                    now = self._clock()
-                    self._fire_triggers(now, hooks)
-                    self._flush_tx(now, None)
-                    self._flush_injections(now, None)
-                    ready = self._pop_ready(now)
-                    wake = self._next_wake()
-            finally:
-                self._call_hooks(hooks)
-            if ready is not None and self._matches_filters(ready):
-                return ready, True
-            if ready is not None:
-                continue
+            wake = None
+            if (self._ready or self._rx_heap or self._tx_heap or self._has_timed
+                    or (self._ci < len(self._ctrig) and self._ctrig[self._ci][0] <= self.cycle)):
+                hooks: list[Any] = []
+                try:
+                    with self._lock:
+                        now = self._clock()
+                        self._fire_triggers(now, hooks)
+                        self._flush_tx(now, None)
+                        self._flush_injections(now, None)
+                        ready = self._pop_ready(now)
+                        wake = self._next_wake()
+                finally:
+                    self._call_hooks(hooks)
+                if ready is not None and self._matches_filters(ready):
+                    return ready, True
+                if ready is not None:
+                    continue
             # the deadline is real time; due times are on the fault clock
             wait = None if deadline is None else max(0.0, deadline - time.monotonic())
             if wake is not None:
@@ -383,8 +388,8 @@ class FaultyBus(BusABC):
                 raise
             if out is not None and self._matches_filters(out):
                 return out, True
-            # the frame was swallowed (or filtered out): go on until the deadline (a poll, timeout=0, still
-            # drains what the inner bus already holds)
+            # the frame was swallowed (or filtered out): go on until the deadline (a poll,
+            # timeout=0, still drains what the inner bus already holds)
 
     def shutdown(self) -> None:
         if self._is_shutdown:
@@ -543,7 +548,15 @@ class FaultyBus(BusABC):
         copies = 0
         delay: tuple[str, float] | None = None
         for f in chain:
-            if not (f.matches(arb) and f.in_window(cycle, now)):
+            if f.id_set is not None:
+                if arb not in f.id_set:
+                    continue
+            elif f.id_ranges is not None and not f.matches(arb):
+                continue
+            if f.timed:
+                if not f.t_lo <= now < f.t_hi:
+                    continue
+            elif not f.c_lo <= cycle < f.c_hi:
                 continue
             kind = f.kind
             s = f.spec
@@ -610,14 +623,16 @@ class FaultyBus(BusABC):
         while heap and heap[0][0] <= now:
             self._tx_out(heapq.heappop(heap)[2], now, timeout, "delayed")
 
-    def _release_sync(self, d: str, now: float, timeout: float | None) -> None:
-        held = self._sync_held[d]
-        while held and held[0][0] <= self.cycle:
-            fr = heapq.heappop(held)[2]
-            if d == TX:
-                self._tx_out(fr, now, timeout, "delayed")
-            else:
-                self._ready.append(fr)
+    def _release_sync(self, now: float, timeout: float | None) -> None:
+        """After a SYNC (sent or received): release the frames of both directions whose
+        ``syncs`` delay is over (a master sends SYNC and receives the delayed TPDOs)."""
+        cycle = self.cycle
+        held = self._sync_held[TX]
+        while held and held[0][0] <= cycle:
+            self._tx_out(heapq.heappop(held)[2], now, timeout, "delayed")
+        held = self._sync_held[RX]
+        while held and held[0][0] <= cycle:
+            self._ready.append(heapq.heappop(held)[2])
 
     def _flush_injections(self, now: float, timeout: float | None) -> None:
         if not self._inject_after:
@@ -647,7 +662,8 @@ class FaultyBus(BusABC):
         sync = msg.is_rx and self._is_sync(msg)
         if sync:
             self.cycle += 1
-        self._fire_triggers(now, hooks)
+        if self._ci < len(self._ctrig) or self._ti < len(self._ttrig):
+            self._fire_triggers(now, hooks)
         out: Message | None = None
         if self._busoffs and self._busoff_active(now):
             self._log("busoff", msg.arbitration_id, "rx lost", now)
@@ -661,9 +677,10 @@ class FaultyBus(BusABC):
                     out = frames[0]
                     self._ready.extend(frames[1:])
         if sync:
-            self._release_sync(RX, now, None)
-        self._flush_injections(now, None)
-        if out is None:
+            self._release_sync(now, None)
+        if self._inject_after:
+            self._flush_injections(now, None)
+        if out is None and (self._ready or self._rx_heap):
             out = self._pop_ready(now)
         return out
 

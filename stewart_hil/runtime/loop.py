@@ -45,7 +45,7 @@ def record_columns() -> list[str]:
     for name in ("q_d", "q", "y_d", "y", "u", "fc_hat", "fv_hat", "fl_hat"):
         cols += [f"{name}{i}" for i in range(6)]
     cols += ["fk_ok", "fk_iter", "max_age", "status", "lateness_s", "compute_s",
-             "tpdo_latency_s", "rpdo_send_s", "cycle_s"]
+             "tpdo_latency_s", "rpdo_send_s", "cycle_s", "window"]
     return cols
 
 
@@ -141,7 +141,8 @@ def run(cfg: "Config", opts: RunOptions, *, bus: "can.BusABC | None" = None,
                         name=f"{motion.name} with move-to-start")
         # the move is workspace-checked too, against the bare limits: it starts where the
         # platform happens to rest, which may be inside the motion's margin
-        table = prepare(full, cfg.with_overrides(["control.workspace.leg_margin_m=0"]), model)
+        bare = cfg.with_overrides(["control.workspace.leg_margin_m=0"])
+        table = prepare(full, bare, model)
         controller.reset(table, y0=y0)
         n_cycles = len(table) if opts.max_cycles is None else min(len(table), opts.max_cycles)
         stop_n = int(math.ceil(float(cfg["run"]["stop_ramp_s"]) / period))
@@ -160,7 +161,7 @@ def run(cfg: "Config", opts: RunOptions, *, bus: "can.BusABC | None" = None,
         rt_report = apply_realtime(cfg["run"]["realtime"], enable=not opts.lockstep)
         for line in rt_report.lines():
             echo(f"realtime         {line}")
-        exit_code = _cycle_loop(cfg, opts, hw, controller, model, table, n_cycles, record, stop,
+        exit_code = _cycle_loop(bare, opts, hw, controller, model, table, n_cycles, record, stop,
                                 events, stop_from, prepare, stop_n, hold_n, q0)
     except KeyboardInterrupt:
         stop.request("interrupted")
@@ -182,7 +183,7 @@ def run(cfg: "Config", opts: RunOptions, *, bus: "can.BusABC | None" = None,
         problems += hw.close()
         if record is not None:
             summary = _summary(cfg, opts, hw, controller, record, stop, events, rt_report,
-                               problems, table_window=getattr(record, "window", None))
+                               problems)
             record.close(summary)
             if opts.plots:
                 _plots(record, out_dir, period, f"{opts.trajectory} / {opts.controller}")
@@ -223,8 +224,6 @@ def _cycle_loop(cfg: "Config", opts: RunOptions, hw: Any, controller: Any, model
     soft_lo, soft_hi = g["leg_min_m"], g["leg_max_m"]
     stale_limit = int(cfg["can"]["stale_cycles"])
     pacer = Pacer(period, float(cfg["run"]["spin_s"]))
-    window: list[bool] = []
-    record.window = window  # type: ignore[attr-defined]
     q_prev = q0.copy()
     phase = PHASES["start"]
     motion_start = int(round(float(cfg["run"]["move_to_start_s"]) / period))
@@ -244,7 +243,11 @@ def _cycle_loop(cfg: "Config", opts: RunOptions, hw: Any, controller: Any, model
                             float(cfg["run"]["stop_ramp_s"]))
             if stop.fault:
                 break     # unhealthy loop: no ramp, straight to disable
-            table = prepare(seg, cfg, model)
+            try:
+                table = prepare(seg, cfg, model)
+            except StewartError as exc:
+                stop.request(f"stop ramp refused: {exc}", fault=True)
+                break
             controller.bind(table)
             k = 0
             phase = PHASES["stop"]
@@ -321,7 +324,7 @@ def _cycle_loop(cfg: "Config", opts: RunOptions, hw: Any, controller: Any, model
         row[57] = t_rx - t_sync
         row[58] = t_w - t_c
         row[59] = perf() - t_sync
-        window.append(bool(phase == PHASES["motion"] and table.window[kk]))
+        row[60] = 1.0 if (phase == PHASES["motion"] and table.window[kk]) else 0.0
         if not stopping:
             if k + 1 >= motion_start:
                 phase = PHASES["motion"]
@@ -334,12 +337,10 @@ def _cycle_loop(cfg: "Config", opts: RunOptions, hw: Any, controller: Any, model
 
 def _summary(cfg: "Config", opts: RunOptions, hw: Any, controller: Any, record: RunRecord,
              stop: _StopRequest, events: list[dict[str, Any]], rt: RealtimeReport,
-             problems: list[str], table_window: list[bool] | None) -> dict[str, Any]:
+             problems: list[str]) -> dict[str, Any]:
     period = float(cfg["run"]["period_s"])
     n = record.n
-    mask = np.zeros(n, dtype=bool)
-    if table_window:
-        mask[: len(table_window)] = table_window[:n]
+    mask = record.col("window") == 1.0
     q_d = record.cols("q_d")
     q = record.cols("q")
     lat = record.col("lateness_s")

@@ -1,0 +1,152 @@
+"""``stewart-hil identify-friction``: the friction identification protocol (paper section 4.1).
+
+The lead registers it in ``stewart_hil/cli.py`` with ``_common(p); _bus_args(p);
+add_arguments(p)`` and the handler ``stewart_hil.identify.cli:cmd_identify_friction``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+from stewart_hil.identify.weights import WeightChanger
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The options of identify-friction besides --config/--set and --interface/--channel/
+    --bitrate."""
+    p.add_argument("--out", metavar="DIR", help="output directory (default "
+                                                "run.out_dir/identify-<time>)")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--lockstep", dest="lockstep", action="store_true", default=None,
+                   help="SYNC as soon as the TPDOs are in (default with the in-process rig)")
+    g.add_argument("--real-time", dest="lockstep", action="store_false",
+                   help="SYNC every identify.period_s (default on any other interface: real "
+                        "drives)")
+    p.add_argument("--plan-only", action="store_true",
+                   help="print the checked plan and exit (nothing moves)")
+    p.add_argument("--analyse", metavar="SAMPLES_CSV",
+                   help="re-analyse the samples.csv of an earlier run with this configuration "
+                        "(nothing moves)")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+
+
+class _PausingChanger(WeightChanger):
+    """Stops the live progress bar while the operator is asked (input() and a live display do
+    not mix), restarts it when the weight is on."""
+
+    def __init__(self, inner: WeightChanger, progress: Any) -> None:
+        self.inner, self.progress = inner, progress
+
+    def begin(self, weight_kg: float, series: int, total: int) -> None:
+        self.progress.stop()
+        self.inner.begin(weight_kg, series, total)
+
+    def poll(self) -> float | None:
+        got = self.inner.poll()
+        if got is not None:
+            self.progress.start()
+        return got
+
+    def close(self) -> None:
+        self.inner.close()
+
+
+def cmd_identify_friction(args: argparse.Namespace) -> int:
+    from rich.console import Console
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
+    from stewart_hil.cli import load
+    from stewart_hil.identify import report
+    from stewart_hil.identify.protocol import describe, load_plan
+    from stewart_hil.identify.session import analyse, identify, rig_truth
+
+    cfg = load(args)
+    console = Console()
+    plan = load_plan(cfg)       # refuses before anything moves: one line naming the stroke
+    p = plan.protocol
+    d = describe(plan)
+    console.print(f"protocol: {len(p.weights_kg)} weights {list(p.weights_kg)} kg, "
+                  f"{len(p.speeds_mps)} speeds {list(p.speeds_mps)} m/s (repeats "
+                  f"{list(p.repeats)}), {d['strokes']} strokes, about {d['planned_duration_s']:.0f}"
+                  f" s of motion at a {p.period_s * 1e3:g} ms period, node {p.node_id}")
+    if getattr(args, "plan_only", False):
+        for s in plan.strokes:
+            console.print(f"  {s.label(len(plan.strokes))}: {s.start_m:.3f} -> {s.end_m:.3f} m, "
+                          f"window {s.measure_s:.2f} s")
+        return 0
+    out = Path(args.out) if getattr(args, "out", None) else None
+    in_process = cfg["can"]["interface"] == "virtual"
+    if getattr(args, "analyse", None):
+        from stewart_hil.identify.session import default_out_dir
+
+        rec = report.read_samples_csv(Path(args.analyse))
+        out = out or default_out_dir(cfg)
+        out.mkdir(parents=True, exist_ok=True)
+        outcome = analyse(plan, rec, out, truth=rig_truth(cfg) if in_process else None,
+                          plots=not args.no_plots)
+    else:
+        progress = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                            TimeElapsedColumn(), TimeRemainingColumn(), console=console,
+                            transient=False)
+        task = progress.add_task("strokes", total=len(plan.strokes))
+
+        def on_stroke(stroke: Any, what: str) -> None:
+            if stroke is None:
+                progress.update(task, description=what)
+            elif what == "start":
+                progress.update(task, description=stroke.label(len(plan.strokes)))
+            else:
+                progress.advance(task)
+
+        def wrap(ch: WeightChanger) -> WeightChanger:
+            return ch if in_process and p.weight_change == "auto" else \
+                _PausingChanger(ch, progress)
+
+        with progress:
+            outcome = identify(cfg, out, in_process=in_process, lockstep=args.lockstep,
+                               on_stroke=on_stroke, echo=lambda line: console.print(line,
+                                                                                    markup=False),
+                               plots=not args.no_plots, wrap_changer=wrap)
+    report.print_summary(outcome.fit, outcome.truth, console)
+    if outcome.timing:
+        t = outcome.timing
+        console.print(f"{t['simulated_s']:.1f} s of protocol ({t['cycles']} SYNC cycles) in "
+                      f"{t['wall_s']:.1f} s wall: {t['realtime_factor']:.1f}x real time")
+    for name, path in outcome.files.items():
+        console.print(f"  {name:14s} {path}")
+    console.print(f"use it: cylinder: {{friction: {{include: "
+                  f"{outcome.files['friction.yaml']}}}}}", markup=False)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Standalone entry (until the lead registers the subcommand):
+    ``python -m stewart_hil.identify.cli --out DIR``."""
+    from stewart_hil.cli import _bus_args, _common
+    from stewart_hil.errors import StewartError
+
+    p = argparse.ArgumentParser(prog="stewart-hil identify-friction",
+                                description="friction identification on a single cylinder")
+    _common(p)
+    _bus_args(p)
+    add_arguments(p)
+    args = p.parse_args(argv)
+    try:
+        return cmd_identify_friction(args)
+    except StewartError as exc:
+        print(f"stewart-hil identify-friction: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

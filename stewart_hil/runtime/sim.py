@@ -1,0 +1,44 @@
+"""The embedded default: the virtual rig in this process on python-can's ``virtual`` bus.
+
+The rig is the same code as the ``stewart-hil rig`` process: emulated CiA 402 drives on the
+MuJoCo plant, reached only through CAN frames; nothing here shortcuts the protocol."""
+
+from __future__ import annotations
+
+import uuid
+from typing import TYPE_CHECKING, Any, Callable
+
+from stewart_hil.runtime.loop import RunOptions, RunResult, run
+
+if TYPE_CHECKING:
+    from stewart_hil.config.loader import Config
+
+
+def virtual_channel() -> str:
+    return f"stewart-hil-sim-{uuid.uuid4().hex[:10]}"
+
+
+def sim_config(cfg: "Config", channel: str | None = None) -> "Config":
+    """``cfg`` with the CAN link set to a private ``virtual`` channel."""
+    return cfg.with_overrides(["can.interface=virtual",
+                               f"can.channel={channel or virtual_channel()}"])
+
+
+def simulate(cfg: "Config", opts: RunOptions, *, echo: Callable[[str], None] = print,
+             rig_hook: Callable[[Any], None] | None = None, bus_wrap: Any = None) -> RunResult:
+    """One run against an in-process virtual rig. ``rig_hook(rig)`` is called once the rig is
+    up (tests, fault campaigns); ``bus_wrap(bus, side)`` may wrap either side's bus."""
+    import can
+
+    from drives.rig import Rig
+
+    cfg = sim_config(cfg)
+    channel = cfg["can"]["channel"]
+    with can.Bus(interface="virtual", channel=channel) as rig_bus, \
+            can.Bus(interface="virtual", channel=channel) as master_bus:
+        rb = bus_wrap(rig_bus, "rig") if bus_wrap else rig_bus
+        mb = bus_wrap(master_bus, "master") if bus_wrap else master_bus
+        with Rig(cfg, rb) as rig:
+            if rig_hook is not None:
+                rig_hook(rig)
+            return run(cfg, opts, bus=mb, echo=echo)

@@ -1,0 +1,215 @@
+"""Benchmark of the platform model (stewart_hil.model) and the rig plant (drives.plant).
+
+Prints ONE JSON object. Times are medians of a few repeats (time.perf_counter); the plant's
+real-time factor is also given on process CPU time, which is what the plant costs when the
+machine is shared (wall-clock figures on a busy 2-core machine are lower).
+
+    .venv/bin/python tools/bench/model.py [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import statistics
+import sys
+import time
+
+import numpy as np
+
+from stewart_hil.config import load_config
+from stewart_hil.model import (
+    Model,
+    coriolis_matrix,
+    forward_kinematics,
+    gravity_vector,
+    inverse_kinematics,
+    jacobian,
+    joint_space_terms,
+    leg_lengths,
+    mass_matrix,
+)
+
+from drives.plant import PlatformPlant
+
+# A paper-like desired motion (section 4.2: sinusoids of the six DOF).
+QD_AMP = np.array([0.01, 0.01, 0.01, math.radians(1.5), math.radians(1.5), math.radians(1.5)])
+QD_FREQ = np.array([0.5, 0.6, 0.7, 0.5, 0.6, 0.8])
+PHASE = np.arange(6) * 1.0
+
+
+def trajectory(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    w = 2 * np.pi * QD_FREQ
+    return QD_AMP * np.sin(w * t[:, None]), QD_AMP * w * np.cos(w * t[:, None])
+
+
+def per_call_us(fn, n: int, repeats: int) -> float:
+    fn()
+    runs = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(n):
+            fn()
+        runs.append((time.perf_counter() - t0) / n * 1e6)
+    return statistics.median(runs)
+
+
+# --- the plant ---------------------------------------------------------------------------------
+
+def plant_speed(cfg, model, seconds: float, repeats: int, **kw) -> dict:
+    """Platform + six cylinders at the control period, driven through their motor torques by a
+    leg-space PD that tracks the paper-like motion around the static loads (the legs stick and
+    slip). Only the plant's calls are timed: advance + leg_lengths + leg_velocities per period."""
+    period = cfg["run"]["period_s"]
+    n = int(round(seconds / period))
+    t = np.arange(n) * period
+    yref = leg_lengths(model, trajectory(t)[0])
+    g1 = joint_space_terms(model, np.zeros(6), np.zeros(6)).G1
+    fpt = 2 * np.pi / cfg["cylinder"]["screw_lead_m"]
+    kp, kd = 2.0e4, 2.0e3
+    plant = PlatformPlant(cfg, **kw)
+    walls, cpus = [], []
+    stuck = 0
+    for _ in range(repeats):
+        plant.reset(np.zeros(6))
+        y, yd = plant.leg_lengths(), plant.leg_velocities()
+        wall = cpu = 0.0
+        for k in range(n):
+            torque = (g1 + kp * (yref[k] - y) - kd * yd) / fpt
+            w0, c0 = time.perf_counter(), time.process_time()
+            plant.advance(torque, period)
+            y = plant.leg_lengths()
+            yd = plant.leg_velocities()
+            wall += time.perf_counter() - w0
+            cpu += time.process_time() - c0
+            stuck += int(np.sum(np.abs(yd) < 1e-5))
+        walls.append(wall)
+        cpus.append(cpu)
+    sim = n * period
+    return {"realtime_factor": sim / statistics.median(walls),
+            "realtime_factor_cpu": sim / max(statistics.median(cpus), 1e-9),
+            "us_per_period": statistics.median(walls) / n * 1e6,
+            "stuck_leg_fraction": stuck / (6 * n * repeats),
+            "substeps_per_period": math.ceil(period / plant.max_substep * (1 - 1e-12)),
+            "integrator": plant.integrator}
+
+
+def _control(model, q, y, yd, t, kp=2.0e4, kd=600.0, amp=20.0):
+    J = jacobian(model, q)
+    g1 = np.linalg.solve(J.T, gravity_vector(model, q))
+    yref = leg_lengths(model, QD_AMP * np.sin(2 * np.pi * QD_FREQ * t))
+    return g1 + kp * (yref - y) - kd * yd + amp * np.sin(2 * np.pi * 1.5 * t + PHASE)
+
+
+def _accel(model, q, qd, u):
+    J = jacobian(model, q)
+    rhs = J.T @ u - coriolis_matrix(model, q, qd) @ qd - gravity_vector(model, q)
+    return np.linalg.solve(mass_matrix(model, q), rhs)
+
+
+def plant_vs_model(cfg, seconds: float) -> tuple[float, float]:
+    """The rig's default integrator (friction and rotor inertia off, nominal parameters) against
+    a numpy RK4 of eq. (4) with the same substeps, in the paper-like closed loop of
+    tests/test_plant.py ("track"). Returns the max pose errors (m, rad)."""
+    period = cfg["run"]["period_s"]
+    model = Model.from_config(cfg, rotor_inertia=False)
+    plant = PlatformPlant(cfg, friction=False, rotor_inertia=False, nominal=True)
+    n_sub = math.ceil(period / plant.max_substep * (1 - 1e-12))
+    h = period / n_sub
+    plant.reset(np.zeros(6))
+    x = np.zeros(12)
+
+    def f(s, u):
+        return np.concatenate([s[6:], _accel(model, s[:6], s[6:], u)])
+
+    ep = er = 0.0
+    for k in range(int(round(seconds / period))):
+        t = k * period
+        plant.advance_forces(_control(model, plant.pose(), plant.leg_lengths(),
+                                      plant.leg_velocities(), t), period)
+        q, qd = x[:6], x[6:]
+        u = _control(model, q, leg_lengths(model, q), jacobian(model, q) @ qd, t)
+        for _ in range(n_sub):
+            k1 = f(x, u)
+            k2 = f(x + 0.5 * h * k1, u)
+            k3 = f(x + 0.5 * h * k2, u)
+            k4 = f(x + h * k3, u)
+            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        e = plant.pose() - x[:6]
+        ep = max(ep, float(np.max(np.abs(e[:3]))))
+        er = max(er, float(np.max(np.abs(e[3:]))))
+    return ep, er
+
+
+# --- the model ---------------------------------------------------------------------------------
+
+def model_times(cfg, repeats: int, quick: bool) -> dict:
+    model = Model.from_config(cfg)
+    q = np.array([0.01, -0.02, 0.015, 0.05, -0.03, 0.02])
+    qd = np.array([0.05, -0.03, 0.04, 0.4, -0.3, 0.5])
+    n = 500 if quick else 3000
+    out = {
+        "ik_jacobian_us": per_call_us(lambda: (inverse_kinematics(model, q),
+                                               jacobian(model, q)), n, repeats),
+        "mcg_us": per_call_us(lambda: (mass_matrix(model, q), coriolis_matrix(model, q, qd),
+                                       gravity_vector(model, q)), n, repeats),
+    }
+    # Forward kinematics, warm-started from the previous solution along a trajectory.
+    period = cfg["run"]["period_s"]
+    nfk = 400 if quick else 2000
+    lengths = leg_lengths(model, trajectory(np.arange(nfk) * period)[0])
+    rates, fails = [], 0
+    for _ in range(repeats):
+        q0 = np.zeros(6)
+        t0 = time.perf_counter()
+        for L in lengths:
+            r = forward_kinematics(model, L, q0)
+            fails += not r.ok
+            q0 = r.q
+        rates.append(nfk / (time.perf_counter() - t0))
+    out["fk_solves_per_s"] = statistics.median(rates)
+    out["fk_failures"] = fails
+    # Nominal terms of a 60 s trajectory at the control period, one batched call.
+    npose = int(round(60.0 / period))
+    qs, qds = trajectory(np.arange(npose) * period)
+    runs = []
+    for _ in range(max(1, repeats // 2)):
+        t0 = time.perf_counter()
+        joint_space_terms(model, qs, qds)
+        runs.append(time.perf_counter() - t0)
+    out["precompute_60s_s"] = statistics.median(runs)
+    out["precompute_poses"] = npose
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="shorter runs (smoke test)")
+    args = ap.parse_args(argv)
+    cfg = load_config()
+    model = Model.from_config(cfg)
+    repeats = 3 if args.quick else 5
+    sim = 0.5 if args.quick else 2.0
+    res: dict = {}
+    p = plant_speed(cfg, model, sim, repeats)
+    res["plant_realtime_factor"] = p["realtime_factor"]
+    res["plant_realtime_factor_cpu"] = p["realtime_factor_cpu"]
+    res["plant_us_per_period"] = p["us_per_period"]
+    res["plant_stuck_leg_fraction"] = p["stuck_leg_fraction"]
+    res["plant_substeps_per_period"] = p["substeps_per_period"]
+    res["plant_integrator"] = p["integrator"]
+    res["period_s"] = cfg["run"]["period_s"]
+    nf = plant_speed(cfg, model, sim, repeats, friction=False)
+    res["plant_realtime_factor_no_friction"] = nf["realtime_factor"]
+    res.update(model_times(cfg, repeats, args.quick))
+    ep, er = plant_vs_model(cfg, 0.5)
+    res["plant_vs_model_max_error_m"] = ep
+    res["plant_vs_model_max_error_rad"] = er
+    print(json.dumps({k: (round(v, 6) if isinstance(v, float) and abs(v) >= 1e-3 else v)
+                      for k, v in res.items()}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
