@@ -23,3 +23,4 @@ cylinder:
       coulomb_slope_hi: 0.22
       viscous_lo_ns_per_m: 100.0
       viscous_hi_ns_per_m: 200.0
+    fit: {}                    # statistics of an identification (friction.yaml): free-form

@@ -19,16 +19,20 @@ identify:
   # measuring time at both ends of the speed range: the repeats put it there. The slowest speed
   # lies in the low-speed (Stribeck) regime: measured and plotted, not fitted (fit.min_velocity_mps).
   velocities_mps: [0.005, 0.01, 0.02, 0.05, 0.1, 0.15, 0.2, 0.24]
-  repeats: [1, 3, 1, 1, 1, 1, 1, 5]   # lift/lower pairs per speed: one count, or one per speed
-  repeats_series: all          # where the repeats run: all | lightest (other weights: once)
+  # Lift/lower pairs per speed (one count, or one per speed) and where they run: at every
+  # weight (all) or at the lightest only (lightest; the others run each speed once). Fv is shared
+  # by all loads and its information per second is highest where the Coulomb level (and so its
+  # wander) is smallest: the lightest weight. The series of the other weights carry a and b.
+  repeats: [1, 12, 1, 1, 1, 1, 1, 20]
+  repeats_series: lightest
   travel:                      # leg length range the strokes stay in (cylinder: 0.65-0.95 m)
     min_m: 0.66
     max_m: 0.94
   accel_mps2: 2.0              # ramp of the velocity command at stroke start and end
-  settle_s: 0.2                # after the ramp-up, before the measuring window may open
+  settle_s: 0.15               # after the ramp-up, before the measuring window may open
   measure_s: 2.0               # measuring window wanted per stroke (shortened by the travel)
   min_measure_s: 0.5           # refuse a stroke whose window would be shorter
-  hold_s: 0.1                  # standstill between strokes
+  hold_s: 0.05                 # standstill between strokes
   approach_speed_mps: 0.05     # the move to the start position (not measured)
   window:                      # which samples of a stroke are "constant velocity"
     smooth_s: 0.05             # moving mean of the measured velocity for the criterion

@@ -40,6 +40,10 @@ rig:
     timeconst_substeps: 2.0
     stop_dampratio: 1.0          # damping ratio of the end stops (1 = no bounce)
     solver_tolerance: 1.0e-10    # MuJoCo Newton solver tolerance
+    # While the six legs' velocity vector is shorter than this (all stuck, creeping), an
+    # interval's substeps run in one MuJoCo call with the friction level held (exact to the creep
+    # level; faster at the end of the interval, the plant redoes it substep by substep).
+    stuck_velocity_mps: 2.0e-6
   # Hard end stops of the legs (mechanical), metres of leg length.
   hard_stop_min_m: 0.645
   hard_stop_max_m: 0.955

@@ -95,7 +95,56 @@ def _run_opts(args: argparse.Namespace, lockstep_default: bool):  # -> RunOption
     return RunOptions(trajectory=args.trajectory, controller=args.controller, lockstep=lockstep,
                       out_dir=Path(args.out) if args.out else None,
                       dry_run=getattr(args, "dry_run", False),
-                      live=not args.no_live and sys.stdout.isatty(), max_cycles=args.cycles)
+                      live=not args.no_live and sys.stdout.isatty(), max_cycles=args.cycles,
+                      faults=getattr(args, "faults", None))
+
+
+def _sim_faults(cfg, args: argparse.Namespace, opts):  # -> (bus_wrap, rig_hook) or (None, None)
+    """--faults (or the faults: section) on the master or the rig side of the virtual bus; the
+    wrappers' emcy/kill_rig hooks act on the in-process rig (runtime.safety.rig_fault_hook)."""
+    from stewart_hil.inject import as_plan, plan_from_config, wrap
+    from stewart_hil.runtime.safety import rig_fault_hook
+
+    plan = as_plan(args.faults, source="--faults") if args.faults is not None \
+        else plan_from_config(cfg)
+    if not plan:
+        return None, None
+    side = args.faults_side
+    wrappers = []
+
+    def bus_wrap(bus, which):
+        if which != side:
+            return bus
+        w = wrap(bus, plan, close_inner=False)
+        wrappers.append(w)
+        opts.injectors.append((which, w))
+        return w
+
+    def rig_hook(rig):
+        for w in wrappers:
+            w.add_hook(rig_fault_hook(rig))
+
+    return bus_wrap, rig_hook
+
+
+def _check_eds(cfg) -> None:
+    """The rig's EDS loads and has every object the emulator needs: one ConfigError line."""
+    from stewart_hil.errors import ConfigError
+
+    path = cfg.path("drive.eds")
+    try:
+        from drives.cia402.drive import Drive
+        from drives.cia402.od import load_dictionary
+
+        Drive(int(cfg["can"]["node_ids"][0]), cfg, lambda cob, data: None,
+              dictionary=load_dictionary(path, int(cfg["can"]["node_ids"][0])))
+    except StewartError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - any parser failure is one line
+        text = " ".join(str(exc).split()) or type(exc).__name__
+        raise ConfigError(cfg.source_of("drive.eds"), "drive.eds",
+                          f"{path}: not a usable EDS ({type(exc).__name__}: {text[:200]})"
+                          ) from exc
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -117,7 +166,12 @@ def cmd_sim(args: argparse.Namespace) -> int:
     from stewart_hil.runtime.sim import simulate
 
     cfg = load(args)
-    result = simulate(cfg, _run_opts(args, lockstep_default=True))
+    opts = _run_opts(args, lockstep_default=True)
+    # the rig's SYNC watchdog matches the run: wall-clock drive.lockstep_timeout_s in lockstep
+    cfg = cfg.with_overrides([f"run.lockstep={'true' if opts.lockstep else 'false'}"])
+    _check_eds(cfg)
+    bus_wrap, rig_hook = _sim_faults(cfg, args, opts)
+    result = simulate(cfg, opts, bus_wrap=bus_wrap, rig_hook=rig_hook)
     print_summary(result.summary)
     print(f"run directory: {result.out_dir}")
     return result.exit_code
@@ -186,6 +240,15 @@ def _setup_run(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", metavar="DIR", help="run directory (default run.out_dir/<stamp>-...)")
     p.add_argument("--no-live", action="store_true", help="no live view")
     p.add_argument("--cycles", type=int, help="stop (smoothly) after this many cycles")
+    p.add_argument("--faults", metavar="SPEC",
+                   help="inject faults on the bus (docs/faults.md), e.g. "
+                        "'drop:rate=0.01,ids=0x181-0x186'; default: the faults: section")
+
+
+def _setup_sim(p: argparse.ArgumentParser) -> None:
+    _setup_run(p)
+    p.add_argument("--faults-side", choices=("master", "rig"), default="master",
+                   help="which side of the virtual bus --faults wraps (default master)")
 
 
 def _setup_run_hw(p: argparse.ArgumentParser) -> None:
@@ -197,7 +260,7 @@ def _setup_run_hw(p: argparse.ArgumentParser) -> None:
 _register("run", "run a motion against the drives on a CAN interface (real or a rig process)",
           _setup_run_hw, "stewart_hil.cli:cmd_run")
 _register("sim", "run a motion against the virtual rig in this process (lockstep by default)",
-          _setup_run, "stewart_hil.cli:cmd_sim")
+          _setup_sim, "stewart_hil.cli:cmd_sim")
 def _setup_compare(p: argparse.ArgumentParser) -> None:
     _common(p)
     p.add_argument("--controllers", help="comma-separated subset of RJTSC,RJSC,PIDJSC")
@@ -208,6 +271,17 @@ def _setup_compare(p: argparse.ArgumentParser) -> None:
 
 _register("compare", "every controller on every motion against the virtual rig (paper 4.3)",
           _setup_compare, "stewart_hil.cli:cmd_compare")
+def _setup_identify(p: argparse.ArgumentParser) -> None:
+    _common(p)
+    _bus_args(p)
+    from stewart_hil.identify.cli import add_arguments
+
+    add_arguments(p)
+
+
+_register("identify-friction",
+          "identify the cylinder friction law on the single-cylinder rig (paper 4.1)",
+          _setup_identify, "stewart_hil.identify.cli:cmd_identify_friction")
 _register("model-check", "print the home pose, leg lengths, static loads and plant speed",
           _setup_none, "stewart_hil.cli:cmd_model_check")
 _register("rig", "run the virtual rig: six emulated CiA 402 drives on the plant",

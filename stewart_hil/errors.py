@@ -14,7 +14,9 @@ class ConfigError(StewartError):
         self.source = source
         self.key = key
         self.detail = message
-        super().__init__(f"{source}: {key}: {message}" if key else f"{source}: {message}")
+        text = f"{source}: {key}: {message}" if key else f"{source}: {message}"
+        # always one line, whatever a hostile file put into a key or value
+        super().__init__(text.replace("\r", "\\r").replace("\n", "\\n"))
 
 
 class CommsError(StewartError):

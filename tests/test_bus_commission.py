@@ -243,3 +243,50 @@ def test_budget_refusal_happens_before_the_bus_is_touched(tmp_path):
         hw.configure()
     assert "budget_refuse" in str(ei.value) and "\n" not in str(ei.value)
     assert hw.link is None and hw.log_path is None
+
+
+def test_stale_sdo_answers_are_dropped_not_taken_for_the_request(tmp_path):
+    """A late answer to an earlier request (slow node, retried ping) must not be taken as the
+    answer to the request in flight; canopen alone would (it does not even compare the index of
+    a download acknowledgement)."""
+    import can
+
+    from stewart_hil.bus.commission import Commissioner, HeartbeatMonitor
+    from stewart_hil.bus.link import CanLink
+    from stewart_hil.bus.pdo import PdoLayout
+
+    cfg = cfg_for()
+    ch = cfg["can"]["channel"]
+    with can.Bus(interface="virtual", channel=ch) as bus, \
+            can.Bus(interface="virtual", channel=ch) as drive:
+        link = CanLink(bus)
+        layout = PdoLayout.from_config(cfg)
+        com = Commissioner(link, cfg, layout, HeartbeatMonitor(layout.node_ids))
+        stop = threading.Event()
+
+        def answer():   # every request: first a stale answer for 0x1000:00, then the real one
+            while not stop.is_set():
+                req = drive.recv(0.05)
+                if req is None or req.arbitration_id != 0x601:
+                    continue
+                idx, sub = req.data[1:3], req.data[3]
+                stale = bytes([0x43, 0x00, 0x10, 0x00, 0x92, 0x01, 0x02, 0x00])
+                if req.data[0] & 0xE0 == 0x20:   # download request -> acknowledgement
+                    real = bytes([0x60, *idx, sub, 0, 0, 0, 0])
+                    stale = bytes([0x60, 0x00, 0x10, 0x00, 0, 0, 0, 0])
+                else:
+                    real = bytes([0x43, *idx, sub, 0x78, 0x56, 0x34, 0x12])
+                for d in (stale, real):
+                    drive.send(can.Message(arbitration_id=0x581, data=d, is_extended_id=False))
+
+        t = threading.Thread(target=answer, name="fake-sdo-server")
+        t.start()
+        link.start_reader()
+        try:
+            assert com.read(1, 0x1018, 1, "u32", "vendor id") == 0x12345678
+            com.write(1, 0x1017, 0, "u16", 100, "producer heartbeat time")
+            assert com.stale_sdo_answers == 2
+        finally:
+            stop.set()
+            t.join()
+            link.close()

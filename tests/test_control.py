@@ -196,7 +196,7 @@ def test_rjtsc_u1_and_u2_by_hand(cfg, model):
     u1 = (tab.M0[0] @ (tab.y_d_ddot[0] - S1 * ed) + tab.C0[0] @ (tab.y_d_dot[0] - S1 * e)
           + tab.G0[0] + sg * fc0 + vf * 142.8 - Kp * e - Kv * ed)
     s = ed + S1 * e
-    rho = 100.0 + 1e5 * np.linalg.norm(e)
+    rho = 140.0 + 1e5 * np.linalg.norm(e)
     w1 = s * rho
     assert np.linalg.norm(w1) < 2.0            # inside the boundary layer here
     u2 = -w1 * rho / 2.0
@@ -217,7 +217,7 @@ def test_rjtsc_u2_outside_the_boundary_layer(cfg, model):
     e = y - tab.y_d[0]
     ed = alpha_beta_first_velocity(60.0, e) - tab.y_d_dot[0]
     s = ed + 10.0 * e
-    rho = 100.0 + 1e5 * np.linalg.norm(e)
+    rho = 140.0 + 1e5 * np.linalg.norm(e)
     assert np.linalg.norm(s * rho) >= 2.0
     assert np.allclose(rec["u2"], -s / np.linalg.norm(s) * rho)
     assert np.linalg.norm(rec["u2"]) == pytest.approx(rho)
@@ -277,7 +277,7 @@ def test_rjsc_by_hand(cfg, model):
     u1 = (ma * (tab.y_d_ddot[0] - 10 * ed) + np.clip(vf / 0.0005, -1, 1) * fc0 + vf * 142.8
           - 1500 * e - 100 * ed)
     s = ed + 10 * e
-    rho = 200.0 + 1e5 * np.linalg.norm(e)
+    rho = 265.0 + 1e5 * np.linalg.norm(e)
     rec = ctrl.record()
     assert np.allclose(rec["u1"], u1)
     assert np.allclose(rec["u2"], -s * rho * rho / 2.0)

@@ -70,7 +70,7 @@ class NumpyPlant:
 
     def _friction(self, v: F64, fc: F64, fv: F64) -> tuple[F64, F64]:
         fr = self.fr
-        level = fc * (1.0 + fr.bump * np.exp(-(v / fr.v_s) ** 2))
+        level = fc * (1.0 + fr.bump * np.exp(-(v / fr.v_s) ** 2)) if fr.bump else fc
         return level, np.sign(v) * level + fv * v
 
     def _accel(self, yd: F64, u: F64, A: F64, C1: F64, G1: F64, fc: F64, fv: F64,
@@ -78,23 +78,26 @@ class NumpyPlant:
         r = u - C1 @ yd - G1
         level, f = self._friction(yd, fc, fv)
         stuck = np.abs(yd) < self.fr.v_stick
+        if not stuck.any():
+            return A @ (r - f)
+        Ar = A @ r
         for _ in range(7):
-            if not stuck.any():
-                break
             S = np.flatnonzero(stuck)
             N = np.flatnonzero(~stuck)
-            f_N = f[N]
+            AS = A[S]
             # A_SS f_S = (A r)_S - A_SN f_N + yd_S / dt  gives  ydd_S = -yd_S / dt
-            rhs = (A @ r)[S] - A[np.ix_(S, N)] @ f_N + yd[S] / dt
-            f_S = np.linalg.solve(A[np.ix_(S, S)], rhs)
+            rhs = Ar[S] + yd[S] / dt
+            if N.size:
+                rhs -= AS[:, N] @ f[N]
+            f_S = np.linalg.solve(AS[:, S], rhs)
             over = np.abs(f_S) > level[S]
             if not over.any():
                 f[S] = f_S
                 break
             # break free: slipping friction at the static level, against the would-be force
-            for j in S[over]:
-                f[j] = np.sign(f_S[list(S).index(j)]) * level[j]
-                stuck[j] = False
+            j = S[over]
+            f[j] = np.sign(f_S[over]) * level[j]
+            stuck[j] = False
             if not stuck.any():
                 break
         return A @ (r - f)

@@ -25,11 +25,13 @@ from drives.plant import CoulombNoise, CylinderLaw, PlatformPlant, SingleCylinde
 from drives.plant.platform import euler_to_quat, quat_to_matrix
 
 ROOT = Path(__file__).resolve().parents[1]
-G = 9.81
 
 
 def _cfg(*sets):
     return load_config(user_file=None, sets=list(sets))
+
+
+G = _cfg()["platform"]["gravity_mps2"]
 
 
 @pytest.fixture(scope="module")
@@ -160,7 +162,9 @@ def test_plant_default_integrator_discrepancy(base_cfg):
     model = Model.from_config(base_cfg, rotor_inertia=False)
     plant = PlatformPlant(base_cfg, friction=False, rotor_inertia=False, nominal=True)
     n_sub = math.ceil(period / plant.max_substep)
-    res = {sc: closed_loop_discrepancy(model, plant, sc, period, n_sub, 0.5) for sc in SCENARIOS}
+    # (the step run's largest error is in its first 0.2 s transient)
+    res = {sc: closed_loop_discrepancy(model, plant, sc, period, n_sub, dur)
+           for sc, dur in (("track", 0.5), ("step", 0.25))}
     for sc, (ep, er, travel) in res.items():
         print(f"\n{plant.integrator} ({n_sub} substeps of {period / n_sub * 1e3:.3f} ms), {sc}: "
               f"max error {ep * 1e6:.3f} um, {er * 1e3:.5f} mrad (excursion {travel:.3f})")
@@ -187,6 +191,18 @@ def test_geometry_matches_model_at_random_poses(base_cfg):
         plant.reset(q, velocity=qd)
         np.testing.assert_allclose(plant.pose_velocity(), qd, atol=1e-13)
         np.testing.assert_allclose(plant.leg_velocities(), jacobian(model, q) @ qd, atol=1e-13)
+
+
+def test_joint_error_displaces_the_joints_within_the_tolerance(base_cfg):
+    cfg = _cfg("rig.joint_error_m=0.001")
+    a, b = PlatformPlant(cfg, friction=False), PlatformPlant(cfg, friction=False)
+    nominal = PlatformPlant(base_cfg, friction=False)
+    for arr in ("base", "top"):
+        d = getattr(a, arr) - getattr(nominal, arr)
+        assert 1e-4 < np.max(np.abs(d)) <= 0.001
+        np.testing.assert_array_equal(getattr(a, arr), getattr(b, arr))     # seeded
+    assert np.max(np.abs(a.leg_lengths() - nominal.leg_lengths())) > 1e-4
+    np.testing.assert_array_equal(PlatformPlant(cfg, nominal=True).base, nominal.base)
 
 
 def test_quaternion_convention():
@@ -437,6 +453,30 @@ def test_plant_is_deterministic(base_cfg):
     (q1, f1), (q2, f2) = run(), run()
     np.testing.assert_array_equal(q1, q2)
     np.testing.assert_array_equal(f1, f2)
+
+
+def _stick_slip_run(plant):
+    """Held, pushed past breakaway on two legs, released: stuck and sliding intervals."""
+    _run(plant, np.zeros(6), 0.1)
+    FL = plant.axial_loads()
+    brk = plant.law.breakaway(FL)
+    push = FL.copy()
+    push[[1, 4]] += 1.1 * brk[[1, 4]]
+    xs1, _ = _run(plant, push, 0.05)
+    xs2, _ = _run(plant, FL, 0.2)
+    xs3, _ = _run(plant, np.zeros(6), 0.1)
+    return np.concatenate([xs1, xs2, xs3])
+
+
+def test_all_stuck_shortcut_matches_the_substep_loop(base_cfg):
+    fast, slow = PlatformPlant(base_cfg), PlatformPlant(base_cfg)
+    slow.stuck_shortcut = False
+    xf, xs = _stick_slip_run(fast), _stick_slip_run(slow)
+    assert fast.stuck_intervals > 100 and fast.stuck_redone >= 1 and slow.stuck_intervals == 0
+    assert np.ptp(xs[:, 1]) > 2e-4                       # legs 2 and 5 really slid
+    np.testing.assert_allclose(xf, xs, atol=1e-9)
+    np.testing.assert_allclose(fast.pose(), slow.pose(), atol=1e-9)
+    np.testing.assert_allclose(fast.friction_forces(), slow.friction_forces(), atol=1e-3)
 
 
 def test_readouts_do_not_disturb_the_physics(base_cfg):

@@ -171,6 +171,8 @@ class Drive:
         self.values: dict[tuple[int, int], Any] = self.od.defaults()
         for key, name in LIVE.items():
             setattr(self, name, self.values[key])
+        self._limit = float(min(self.max_torque, self.peak_permille))   # torque limit, per-mille
+        self._in_sync = False            # activating latched RPDOs: the SYNC computes the torque
         self.nmt = cia402.HB_BOOTUP
         self.state = State.NOT_READY_TO_SWITCH_ON
         self.statusword = cia402.statusword_for(self.state)
@@ -203,7 +205,7 @@ class Drive:
         self._emcy_raw = v[(0x1014, 0)]
         self._set_consumer(v[(0x1016, 1)])
         self._hb_ms = v[(0x1017, 0)]
-        self.period_s = interpolation_period_s(v[(0x60C2, 1)], v[(0x60C2, 2)])
+        self._set_period(interpolation_period_s(v[(0x60C2, 1)], v[(0x60C2, 2)]))
         self.limit_low = v[(0x607D, 1)]
         self.limit_high = v[(0x607D, 2)]
         self.following_window = v[(0x6065, 0)]
@@ -350,6 +352,8 @@ class Drive:
         state = self.state
         torque_on = state == State.OPERATION_ENABLED or state == State.QUICK_STOP_ACTIVE
         if torque_on:
+            if now + self._sync_timeout < self.next_deadline:   # watchdog (re-)armed
+                self._update_deadline()
             self._monitor()
         if nmt == cia402.HB_OPERATIONAL:
             send = self._send
@@ -363,12 +367,14 @@ class Drive:
                 elif p.counter >= p.trans:
                     p.counter = 0
                     send(p.cob_id, p.pack(self))
+            self._in_sync = True
             for p in self._sync_rpdos:
                 data = p.pending
                 if data is not None:
                     p.pending = None
                     for setter, value in zip(p.setters, p.st.unpack(data)):
                         setter(value)
+            self._in_sync = False
         self._control_sync()
         if self._event_tpdos and nmt == cia402.HB_OPERATIONAL:
             self._flush_events()
@@ -407,9 +413,6 @@ class Drive:
                 self._fault(cia402.EMCY_FOLLOWING_ERROR, SRC_FOLLOWING,
                             self.following_error_actual)
 
-    def _limit_pm(self) -> float:
-        return float(min(self.max_torque, self.peak_permille))
-
     def _control_sync(self) -> None:
         """The torque for the next period (called once per SYNC)."""
         state = self.state
@@ -419,12 +422,13 @@ class Drive:
                 target = 0 if self.controlword & cia402.CW_HALT else self.target_velocity
                 self._velocity_loop(target)
             elif mode == Mode.PROFILE_TORQUE:
-                lim = self._limit_pm()
+                lim = self._limit
                 target = 0.0 if self.controlword & cia402.CW_HALT else float(self.target_torque)
                 step = self.torque_slope * self.period_s
                 cur = self._torque_pm
                 nxt = cur + max(-step, min(step, target - cur))
                 self._set_torque(max(-lim, min(lim, nxt)))
+                self._refresh_statusword()                 # target reached (bit 10)
             else:
                 self._control_now()
         elif state == State.QUICK_STOP_ACTIVE:
@@ -443,7 +447,7 @@ class Drive:
             if self.controlword & cia402.CW_HALT:
                 self._set_torque(0.0)
             else:
-                lim = self._limit_pm()
+                lim = self._limit
                 self._set_torque(max(-lim, min(lim, float(self.target_torque))))
         elif self.state == State.OPERATION_ENABLED and self.mode_display not in (
                 Mode.CYCLIC_SYNC_VELOCITY, Mode.PROFILE_TORQUE):
@@ -454,7 +458,7 @@ class Drive:
         err = (target_cps - self.velocity_actual) * self.rad_per_count
         vi = self._vi + err * self.period_s
         u = self.kp * (err + self.ki * vi) / self.nm_per_permille
-        lim = self._limit_pm()
+        lim = self._limit
         if u > lim:
             u = lim
         elif u < -lim:
@@ -467,7 +471,7 @@ class Drive:
         self._torque_pm = pm
         self.torque_nm = pm * self.nm_per_permille
         self.torque_demand = int(round(pm))
-        limit = abs(pm) >= self._limit_pm() and pm != 0.0
+        limit = abs(pm) >= self._limit and pm != 0.0
         if limit != self._limit_active:
             self._limit_active = limit
             self._refresh_statusword()
@@ -553,7 +557,7 @@ class Drive:
 
     def _set_target_torque(self, value: int) -> None:
         self.target_torque = value
-        if self.state == State.OPERATION_ENABLED:
+        if self.state == State.OPERATION_ENABLED and not self._in_sync:
             self._control_now()
             if self.mode_display == Mode.PROFILE_TORQUE:
                 self._refresh_statusword()
@@ -563,6 +567,7 @@ class Drive:
 
     def _set_max_torque(self, value: int) -> None:
         self.max_torque = max(0, min(value, self.peak_permille))
+        self._limit = float(self.max_torque)
         if self.state == State.OPERATION_ENABLED:
             self._control_now()
 
@@ -630,8 +635,13 @@ class Drive:
         self._hb_master_last = None
 
     def sync_timeout_s(self) -> float:
-        return self.lockstep_timeout_s if self.lockstep else \
-            self.sync_timeout_periods * self.period_s
+        """The SYNC watchdog's timeout: wall-clock in lockstep, else a number of periods."""
+        return self._sync_timeout
+
+    def _set_period(self, period_s: float) -> None:
+        self.period_s = period_s
+        self._sync_timeout = (self.lockstep_timeout_s if self.lockstep
+                              else self.sync_timeout_periods * period_s)
 
     def _deadline(self) -> float:
         t = self._hb_next
@@ -639,7 +649,7 @@ class Drive:
             t = min(t, self._hb_master_last + self._consumer_s)
         if self._last_sync is not None and (self.state == State.OPERATION_ENABLED
                                             or self.state == State.QUICK_STOP_ACTIVE):
-            t = min(t, max(self._last_sync, self._torque_since) + self.sync_timeout_s())
+            t = min(t, max(self._last_sync, self._torque_since) + self._sync_timeout)
         return t
 
     def _update_deadline(self) -> None:
@@ -669,7 +679,7 @@ class Drive:
         if self._last_sync is not None and (self.state == State.OPERATION_ENABLED
                                             or self.state == State.QUICK_STOP_ACTIVE):
             last = max(self._last_sync, self._torque_since)
-            if now > last + self.sync_timeout_s():
+            if now > last + self._sync_timeout:
                 self._fault(cia402.EMCY_SYNC_TIMEOUT, SRC_SYNC,
                             int((now - last) * 1e3))
         self.next_deadline = self._deadline()
@@ -832,7 +842,7 @@ class Drive:
             raise SdoAbort(cia402.SDO_VALUE_RANGE, f"{self.profile_name} profile: {problem}")
         self.values[(0x60C2, e.subindex)] = value
         if problem is None:          # an index written ahead of its value takes effect with it
-            self.period_s = interpolation_period_s(val, idx)
+            self._set_period(interpolation_period_s(val, idx))
 
     def _hook_limits(self, e: Entry, value: int) -> None:
         lo = value if e.subindex == 1 else self.values[(0x607D, 1)]

@@ -3,7 +3,7 @@
 Each cylinder is a site-to-site spatial tendon from base joint i (site ``b{i}``) to top joint i
 (site ``t{i}``), driven by a tendon motor (the axial force u), with
 - tendon armature = the reflected rotor inertia m_r = J_rotor (2 pi / P)^2,
-- tendon damping = the viscous coefficient Fv_i (MuJoCo integrates it implicitly),
+- tendon damping = the viscous coefficient Fv_i,
 - tendon ``frictionloss`` = the Coulomb/Stribeck level, rewritten before every substep from the
   friction law (``drives.plant.cylinder``). MuJoCo solves friction loss as a bounded constraint
   force |f| <= level jointly for all legs, which is stick-slip without switching logic: a leg at
@@ -14,9 +14,14 @@ Each cylinder is a site-to-site spatial tendon from base joint i (site ``b{i}``)
 - tendon range = the hard end stops (a stiff, critically damped limit constraint).
 
 The axial load F_L that sets the Coulomb level is the force the leg transmitted to the load
-during the previous substep, F_L = u - u_f - m_r dy_dot/dt (compression positive), with u_f the
-friction constraint force plus the viscous force of that substep: the friction law sees the
-load one substep (<= rig.max_substep_s) late, which breaks the algebraic loop F_L <-> u_f.
+during the previous substep, F_L = u - u_f - m_r dy_dot/dt (compression positive), with u, u_f
+(friction constraint force plus viscous force) and the velocity change of that substep: the
+friction law sees the load one substep (<= rig.max_substep_s) late, which breaks the algebraic
+loop F_L <-> u_f.
+
+While all legs are stuck, an interval's substeps run in one MuJoCo call (``_substeps_stuck``);
+the result equals the substep loop's to the creep level and is redone by the loop as soon as a
+leg moves.
 """
 
 from __future__ import annotations
@@ -49,7 +54,8 @@ def fmt(x: Any) -> str:
 
 
 class TendonPlant:
-    """n cylinders as tendons on a MuJoCo body tree given by a subclass (``_world_xml``).
+    """n cylinders as tendons on a MuJoCo body tree whose MJCF a subclass passes in
+    (``world_xml``: sites ``b{i}`` and ``t{i}`` for cylinder i).
 
     Subclasses set the body/sites and map poses; this class owns the cylinder physics and the
     substep loop. Time ``t`` is the sum of the ``dt`` passed to :meth:`advance`.
@@ -80,7 +86,8 @@ class TendonPlant:
             f'<spatial name="leg{i}" armature="{fmt(law.rotor_mass)}" damping="{fmt(damping[i])}"'
             f' frictionloss="{fmt(floss[i])}" limited="true"'
             f' range="{fmt([self.stop_min, self.stop_max])}"'
-            f' solreffriction="{fmt([tc, 1.0])}" solimpfriction="{fmt([d_fr, d_fr, 0.001, 0.5, 2])}"'
+            f' solreffriction="{fmt([tc, 1.0])}"'
+            f' solimpfriction="{fmt([d_fr, d_fr, 0.001, 0.5, 2])}"'
             f' solreflimit="{fmt([tc, eng["stop_dampratio"]])}"'
             f' solimplimit="{fmt([d_st, d_st, 0.001, 0.5, 2])}">'
             f'<site site="b{i}"/><site site="t{i}"/></spatial>' for i in range(self.n))
@@ -90,7 +97,8 @@ class TendonPlant:
         self.xml = (
             f'<mujoco model="stewart-hil-rig"><compiler angle="radian"/>'
             f'<option timestep="{fmt(self.max_substep)}" gravity="0 0 {fmt(-gravity)}"'
-            f' integrator="{self.integrator}" jacobian="dense" tolerance="{fmt(eng["solver_tolerance"])}"/>'
+            f' integrator="{self.integrator}" jacobian="dense"'
+            f' tolerance="{fmt(eng["solver_tolerance"])}"/>'
             f'<worldbody>{world_xml}</worldbody><tendon>{tendons}</tendon>'
             f'<actuator>{actuators}</actuator></mujoco>')
         self.model = mujoco.MjModel.from_xml_string(self.xml)
@@ -103,16 +111,32 @@ class TendonPlant:
         self._J = self.data.ten_J.reshape(self.n, m.nv)
         self._floss = m.tendon_frictionloss
         # Per-leg work arrays of the substep loop.
+        k = self.n
         z = np.zeros
-        self._u = z(self.n)      # motor forces held over the interval
-        self._uf = z(self.n)     # u_f of the last substep
-        self._fl = z(self.n)     # F_L used in the last substep
-        self._v = z(self.n)      # leg velocities at the start of the last substep
-        self._w = z(self.n)
-        self._t1 = z(self.n)
-        self._cA = z(self.n)
-        self._mrh = z(self.n)
-        self._one = np.ones(self.n)
+        self._u = z(k)           # motor forces held over the interval
+        self._uf = z(k)          # u_f of the last substep
+        self._fl = z(k)          # F_L used in the last substep
+        self._v = z(k)           # leg velocities (friction off)
+        self._t1 = z(k)
+        self._one = np.ones(k)
+        # vv = [v(half 0), v(half 1), 1]: the leg velocities of the last two substeps, written
+        # alternately, and a constant 1 so that one product K[p] @ vv gives
+        # u(j-1) + (m_r/h - Fv) v(j-1) - (m_r/h) v(j), with v(j) in half p (see the loop).
+        self._vv = z(2 * k + 1)
+        self._vv[2 * k] = 1.0
+        self._halves = (self._vv[:k], self._vv[k:2 * k])
+        self._K = z((2, k, 2 * k + 1))
+        self._Ks = (self._K[0], self._K[1])
+        self._Kh = -1.0
+        self._par = 0
+        self._vnow = z(k)        # leg velocities at the end of the last interval
+        # All-stuck shortcut (see _substeps_stuck): exact to the creep level, on by default.
+        self.stuck_shortcut = True
+        self._stuck_v2 = float(eng["stuck_velocity_mps"]) ** 2   # |v|^2 over the six legs
+        self._stuck = False
+        #: intervals run by the all-stuck shortcut / tried and redone substep by substep
+        self.stuck_intervals = 0
+        self.stuck_redone = 0
         self._b = damping.copy()
         # Rows of the law's two multiply-add passes: [|F_L|, v^2] * C + D
         # = [Fc(F_L), ln g - (v / vs)^2]; exp of the second row is the Stribeck bump g e.
@@ -156,7 +180,12 @@ class TendonPlant:
                 self._uf[:] = self._b * self._v - d.efc_force[:self.n]
                 acc = self._J @ d.qacc
                 self._fl[:] = self._u - self._uf - self.law.rotor_mass * acc
+            self._halves[0][:] = self._v
+            self._halves[1][:] = self._v
+            self._par = 0
+            self._K[:, :, 2 * self.n] = 0.0
         self._kinematics()
+        self._after_interval()
 
     def _check_rows(self) -> None:
         d = self.data
@@ -194,26 +223,41 @@ class TendonPlant:
         if h != self._h:
             m.opt.timestep = h
             self._h = h
-        force = np.clip(force, -self.law.peak_force, self.law.peak_force, out=self._fbuf)
-        if not math.isfinite(float(force.sum())):
+        force = np.minimum(np.maximum(force, -self.law.peak_force, out=self._fbuf),
+                           self.law.peak_force, out=self._fbuf)
+        if not math.isfinite(force.dot(force)):   # (np.clip and reductions cost microseconds)
             raise ValueError("non-finite force")
-        if self.friction:
-            # F_L of the last substep of the previous interval was produced by the previous
-            # motor force: w = u_old + (m_r / h - Fv) v (see _substeps_friction).
-            self._mrh[...] = self.law.rotor_mass / h
-            np.subtract(self._mrh, self._b, out=self._cA)
-            np.multiply(self._v, self._cA, out=self._w)
-            np.add(self._w, self._u, out=self._w)
         self._u[:] = force
         d.ctrl[:] = force
         if self.friction:
+            if h != self._Kh:
+                self._set_K(h)
             if self._noise.fraction != 0.0 and self._t >= self._noise_next:
                 self._set_noise()
-            self._substeps_friction(n, h)
+            if not (self._stuck and self.stuck_shortcut and self._substeps_stuck(n)):
+                self._substeps_friction(n)
         else:
             self._substeps_plain(n, h)
         self._t += dt
         self._kinematics()
+        self._after_interval()
+
+    def _after_interval(self) -> None:
+        v = self._vnow
+        np.dot(self._J, self.data.qvel, out=v)
+        self._stuck = self.friction and v.dot(v) < self._stuck_v2
+
+    def _set_K(self, h: float) -> None:
+        """The F_L rows of K for substep length h (the u column is left as it is)."""
+        k = self.n
+        mrh = self.law.rotor_mass / h
+        idx = np.arange(k)
+        for p in (0, 1):
+            cur, prev = p * k, (1 - p) * k
+            self._K[p, :, :2 * k] = 0.0
+            self._K[p, idx, cur + idx] = -mrh
+            self._K[p, idx, prev + idx] = mrh - self._b
+        self._Kh = h
 
     def _substeps_plain(self, n: int, h: float) -> None:
         m, d = self.model, self.data
@@ -227,26 +271,74 @@ class TendonPlant:
         np.multiply(self._t1, self.law.rotor_mass / h, out=self._t1)
         np.subtract(self._u, self._t1, out=self._fl)
 
-    def _substeps_friction(self, n: int, h: float) -> None:
-        # The hot loop: twelve in-place numpy operations on (n,) arrays per substep.
+    def _law_first_substep(self) -> int:
+        """The friction level of the next substep (the loop's body up to mj_step); returns the
+        half of vv that now holds the current leg velocities."""
+        d, k = self.data, self.n
+        p = self._par ^ 1
+        v = self._halves[p]
+        np.dot(self._J, d.qvel, out=v)
+        np.dot(self._Ks[p], self._vv, out=self._t1)
+        np.add(d.efc_force[:k], self._t1, out=self._fl)
+        A = self._A
+        np.abs(self._fl, out=A[0])
+        np.multiply(v, v, out=A[1])
+        np.multiply(A, self._C, out=A)
+        np.add(A, self._D, out=A)
+        np.exp(A[1], out=A[1])
+        np.add(A[1], self._one, out=A[1])
+        np.multiply(A[0], A[1], out=self._floss)
+        return p
+
+    def _substeps_stuck(self, n: int) -> bool:
+        """All legs were stuck at the end of the last interval: run the n substeps in MuJoCo
+        (one C call) with the level of the first substep held. While the legs stay stuck the
+        per-substep law would give the same level (F_L is the static load, v ~ creep, the
+        Stribeck factor 1 + g to 1e-6), so this is exact to the creep level. If the legs'
+        velocity vector is longer than rig.engine.stuck_velocity_mps at the end, the interval is
+        undone and run substep by substep (bit-identical to not trying). Returns whether it was
+        accepted."""
+        m, d, k = self.model, self.data, self.n
+        keep = (d.qpos.copy(), d.qvel.copy(), d.qacc_warmstart.copy(), d.time,
+                d.efc_force[:k].copy())
+        p = self._law_first_substep()
+        mujoco.mj_step(m, d, n)
+        np.dot(self._J, d.qvel, out=self._t1)
+        if self._t1.dot(self._t1) < self._stuck_v2:
+            self._par = p
+            self._halves[p][:] = self._t1
+            self._K[0, :, 2 * k] = self._u
+            self._K[1, :, 2 * k] = self._u
+            np.multiply(self._halves[p], self._b, out=self._uf)
+            np.subtract(self._uf, d.efc_force[:k], out=self._uf)
+            self.stuck_intervals += 1
+            return True
+        self.stuck_redone += 1
+        d.qpos[:], d.qvel[:], d.qacc_warmstart[:], d.time, efc = keep
+        self._kinematics()
+        d.efc_force[:k] = efc
+        return False
+
+    def _substeps_friction(self, n: int) -> None:
+        # The hot loop: ten in-place numpy operations on (n,) arrays per substep.
         m, d = self.model, self.data
         step = mujoco.mj_step
-        mult, add, sub = np.multiply, np.add, np.subtract
-        J, qvel = self._J, d.qvel
-        u, fl, t1, w, cA, v = self._u, self._fl, self._t1, self._w, self._cA, self._v
+        mult, add = np.multiply, np.add
+        J, qvel, vv, halves, K = self._J, d.qvel, self._vv, self._halves, self._Ks
+        u, fl, t1, one = self._u, self._fl, self._t1, self._one
         A, C, D = self._A, self._C, self._D
         A0, A1 = A[0], A[1]
         floss = self._floss
         k = self.n
-        mrh, one = self._mrh, self._one
-        # F_L of substep j-1 = u(j-1) + f_c(j-1) - Fv v(j-1) - m_r (v(j) - v(j-1)) / h, with f_c
-        # the friction constraint force: w carries u(j-1) + (m_r / h - Fv) v(j-1) (set by
-        # _advance for the first substep).
-        for _ in range(n):
+        p = self._par
+        for j in range(n):
+            p ^= 1
+            v = halves[p]
             np.dot(J, qvel, out=v)            # leg velocities now (J of the last evaluation)
-            add(d.efc_force[:k], w, out=fl)
-            mult(v, mrh, out=t1)
-            sub(fl, t1, out=fl)               # F_L
+            # F_L of the last substep: u(j-1) + f_c(j-1) - Fv v(j-1) - m_r (v(j) - v(j-1)) / h,
+            # f_c the friction constraint force (MuJoCo's first k constraint rows).
+            np.dot(K[p], vv, out=t1)
+            add(d.efc_force[:k], t1, out=fl)
             np.abs(fl, out=A0)
             mult(v, v, out=A1)
             mult(A, C, out=A)
@@ -255,11 +347,13 @@ class TendonPlant:
             add(A1, one, out=A1)
             mult(A0, A1, out=floss)           # level = Fc (1 + g exp(-(v/vs)^2))
             step(m, d)
-            mult(v, cA, out=w)
-            add(w, u, out=w)
+            if j == 0:                        # from now on the last substep ran on this u
+                K[0][:, 2 * k] = u
+                K[1][:, 2 * k] = u
+        self._par = p
         # u_f of the last substep = Fv v - f_c.
-        mult(v, self._b, out=self._uf)
-        sub(self._uf, d.efc_force[:k], out=self._uf)
+        np.multiply(halves[p], self._b, out=self._uf)
+        np.subtract(self._uf, d.efc_force[:k], out=self._uf)
 
     def _advance_torque(self, torque: ArrayLike, dt: float) -> None:
         t = np.asarray(torque, dtype=float).reshape(self.n)
@@ -272,7 +366,7 @@ class TendonPlant:
 
     def leg_velocities(self) -> F64:
         """(n,) leg velocities, m/s (positive: extending)."""
-        return self._J @ self.data.qvel
+        return self._vnow.copy()
 
     def axial_loads(self) -> F64:
         """(n,) F_L as the friction law used it in the last substep: the axial force each leg

@@ -97,8 +97,9 @@ class PlatformPlant(TendonPlant):
 
     friction=False removes Coulomb, Stribeck and viscous friction; rotor_inertia=False removes the
     reflected rotor inertia; nominal=True uses platform.* mass/inertia/com instead of rig.*
-    (tests against the controller's model). integrator / max_substep override rig.integrator /
-    rig.max_substep_s. Gravity is platform.gravity_mps2 along -z of {B}.
+    and the nominal joints (no rig.joint_error_m): the controller's model, for tests.
+    integrator / max_substep override rig.integrator / rig.max_substep_s. Gravity is
+    platform.gravity_mps2 along -z of {B}.
     """
 
     def __init__(self, cfg: "Config", *, friction: bool = True, rotor_inertia: bool = True,
@@ -108,7 +109,7 @@ class PlatformPlant(TendonPlant):
         self.mass = float(src["mass_kg"])
         self.inertia = np.asarray(src["inertia_kgm2"], dtype=float)
         self.com = np.asarray(src["com_offset_m"], dtype=float)
-        self.base, self.top, self.home_height = platform_joints(cfg)
+        self.base, self.top, self.home_height = platform_joints(cfg, joint_error=not nominal)
         law = CylinderLaw.from_config(cfg, range(6), rotor_inertia=rotor_inertia)
         sites_b = "".join(f'<site name="b{i}" pos="{fmt(self.base[i])}"/>' for i in range(6))
         sites_t = "".join(f'<site name="t{i}" pos="{fmt(self.top[i])}"/>' for i in range(6))
@@ -188,6 +189,7 @@ class PlatformPlant(TendonPlant):
         m.body_iquat[b] = quat
         mujoco.mj_setConst(m, d)
         self._restore(keep)
+        self._stuck = False          # the loads change: the next interval runs substep by substep
         self._payload = (extra, pc)
 
     @property

@@ -72,6 +72,7 @@ class SingleCylinderPlant(TendonPlant):
         m.body_mass[self._body] = max(kg, _MIN_MASS_KG)
         mujoco.mj_setConst(m, d)
         self._restore(keep)
+        self._stuck = False          # the loads change: the next interval runs substep by substep
         self.weight_kg = kg
 
     def set_payload(self, extra_mass_kg: float, com_m: ArrayLike | None = None) -> None:
@@ -80,3 +81,10 @@ class SingleCylinderPlant(TendonPlant):
 
     def length(self) -> float:
         return float(self.data.ten_length[0])
+
+    def pose(self) -> F64:
+        """(1,) the weight's height above the cylinder's base joint (= the leg length), m."""
+        return self.leg_lengths()
+
+    def pose_velocity(self) -> F64:
+        return self.leg_velocities()

@@ -106,17 +106,20 @@ class Rig:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._send_errors = 0
+        self._cpu_total = 0.0
 
     # -- transmit ----------------------------------------------------------------------------
 
     def _send(self, cob_id: int, data: bytes) -> None:
+        # One reusable Message per COB-ID (every python-can backend copies or serialises it in
+        # send()). Its data is left as immutable bytes: the virtual bus deep-copies each frame
+        # per receiver, and a bytes payload copies in half the time of a bytearray.
         msg = self._msgs.get(cob_id)
         if msg is None:
             msg = self._msgs[cob_id] = can.Message(arbitration_id=cob_id, is_extended_id=False,
                                                    data=data)
-        else:
-            msg.data = bytearray(data)
-            msg.dlc = len(data)
+        msg.data = data
+        msg.dlc = len(data)
         try:
             self.bus.send(msg)
         except can.CanError as exc:                    # a full queue must not kill the rig
@@ -248,16 +251,15 @@ class Rig:
         return self._thread is not None and self._thread.is_alive()
 
     def cpu_time_s(self) -> float:
-        """CPU time used so far by the receive thread (plant included), seconds."""
+        """CPU time used so far by the receive thread (plant included), seconds; after stop()
+        the thread's total."""
         t = self._thread
-        if t is None or t.ident is None:
+        if t is None or t.ident is None or not t.is_alive():
             return self._cpu_total
         try:
             return time.clock_gettime(time.pthread_getcpuclockid(t.ident))
         except (OSError, AttributeError, OverflowError):
             return math.nan
-
-    _cpu_total = 0.0
 
     def _run(self) -> None:
         recv = self.bus.recv
@@ -323,9 +325,11 @@ def _fan_out(handlers: tuple[Callable[[bytes], None], ...]) -> Callable[[bytes],
 
 def run_rig(cfg: "Config", interface: str, channel: str, single_cylinder: bool = False, *,
             lockstep: bool | None = None, stop: threading.Event | None = None,
-            ready: Callable[[Rig], None] | None = None) -> int:
+            ready: Callable[[Rig], None] | None = None, plant: Plant | None = None) -> int:
     """Open ``can.Bus(interface=..., channel=...)``, run the rig until SIGINT/SIGTERM (or
-    ``stop`` is set), shut everything down; returns the exit status (0)."""
+    ``stop`` is set), shut everything down; returns the exit status (0; 1 if the receive thread
+    died). ``ready(rig)`` is called once the drives have booted; ``plant`` replaces the default
+    plant (tests)."""
     stop = stop or threading.Event()
     previous: dict[int, Any] = {}
     if threading.current_thread() is threading.main_thread():
@@ -334,7 +338,7 @@ def run_rig(cfg: "Config", interface: str, channel: str, single_cylinder: bool =
     try:
         with can.Bus(interface=interface, channel=channel,
                      bitrate=int(cfg["can"]["bitrate"])) as bus:
-            rig = Rig(cfg, bus, single_cylinder=single_cylinder, lockstep=lockstep)
+            rig = Rig(cfg, bus, single_cylinder=single_cylinder, lockstep=lockstep, plant=plant)
             with rig:
                 d0 = rig.drives[0]
                 print(f"stewart-hil rig: {len(rig.drives)} drive(s), nodes "

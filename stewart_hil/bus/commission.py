@@ -19,6 +19,7 @@ operation enabled with SDO writes of 0x6040, each transition confirmed on 0x6041
 from __future__ import annotations
 
 import logging
+import math
 import threading
 import time
 from dataclasses import dataclass, field
@@ -40,6 +41,8 @@ logger = logging.getLogger(__name__)
 
 _FMT = {"u8": (1, False), "i8": (1, True), "u16": (2, False), "i16": (2, True),
         "u32": (4, False), "i32": (4, True)}
+PROBE_S = 0.25  # interval of the SDO pings that find nodes that are up already
+
 _NMT_NAMES = {cia402.HB_BOOTUP: "boot-up", cia402.HB_STOPPED: "stopped",
               cia402.HB_OPERATIONAL: "operational", cia402.HB_PRE_OPERATIONAL: "pre-operational"}
 
@@ -125,13 +128,45 @@ class Commissioner:
         self.state_timeout = float(c["state_timeout_s"])
         self.master_id = int(c["master_node_id"])
         self.nodes: dict[int, canopen.RemoteNode] = {}
+        #: per node the (index, subindex) of the SDO request in flight (None: none)
+        self._expect: dict[int, tuple[int, int] | None] = {}
+        self._probing: dict[int, bool] = {}
+        self._probe_answered: dict[int, bool] = {}
+        #: SDO answers dropped because they did not belong to the request in flight
+        self.stale_sdo_answers = 0
         for n in layout.node_ids:
             node = canopen.RemoteNode(n, None)
             node.sdo.MAX_RETRIES = 1
             link.network.add_node(node)
+            # canopen takes any frame on 0x580 + n as the answer to its pending request (and does
+            # not even compare the index of a download acknowledgement): filter in front of it
+            link.network.unsubscribe(cia402.COB_SDO_TX + n, node.sdo.on_response)
+            link.network.subscribe(cia402.COB_SDO_TX + n, self._sdo_filter(n, node))
             link.watch(cia402.COB_HEARTBEAT + n, monitor.on_frame)
             self.nodes[n] = node
+            self._expect[n] = None
+            self._probing[n] = False
+            self._probe_answered[n] = False
         self.reports = {n: NodeReport(n) for n in layout.node_ids}
+
+    def _sdo_filter(self, n: int, node: canopen.RemoteNode) -> Callable[[int, bytearray, float],
+                                                                          None]:
+        forward = node.sdo.on_response
+
+        def on_sdo_answer(can_id: int, data: bytearray, timestamp: float) -> None:
+            if self._probing[n]:
+                self._probe_answered[n] = True   # a ping answer: never canopen's business
+                return
+            exp = self._expect[n]
+            # initiate-upload (0x4x), initiate-download (0x60) and abort (0x80) answers carry
+            # the index and sub-index; segment answers do not
+            if exp is not None and len(data) >= 4 and data[0] & 0xE0 in (0x40, 0x60, 0x80):
+                if (data[1] | data[2] << 8, data[3]) != exp:
+                    self.stale_sdo_answers += 1
+                    return
+            forward(can_id, data, timestamp)
+
+        return on_sdo_answer
 
     # -- SDO with our own timeout and one-line errors ------------------------------------------
 
@@ -141,6 +176,7 @@ class Commissioner:
         sdo = self.nodes[n].sdo
         t = self.sdo_timeout if timeout is None else timeout
         sdo.RESPONSE_TIMEOUT = t
+        self._expect[n] = (index, sub)
         try:
             data = sdo.upload(index, sub)
         except SdoAbortedError as exc:
@@ -152,6 +188,8 @@ class Commissioner:
         except can.CanError as exc:
             raise CommsError(f"node {n}: reading {what} (0x{index:04X}:{sub:02X}): CAN send "
                              f"failed: {exc}") from exc
+        finally:
+            self._expect[n] = None
         if len(data) < size:
             raise CommsError(f"node {n}: {what} (0x{index:04X}:{sub:02X}) answered {len(data)} "
                              f"bytes, expected {size}")
@@ -161,6 +199,7 @@ class Commissioner:
         size, signed = _FMT[fmt]
         sdo = self.nodes[n].sdo
         sdo.RESPONSE_TIMEOUT = self.sdo_timeout
+        self._expect[n] = (index, sub)
         try:
             sdo.download(index, sub, int(value).to_bytes(size, "little", signed=signed))
         except SdoAbortedError as exc:
@@ -170,6 +209,8 @@ class Commissioner:
         except can.CanError as exc:
             raise CommsError(f"node {n}: writing {what} (0x{index:04X}:{sub:02X}): CAN send "
                              f"failed: {exc}") from exc
+        finally:
+            self._expect[n] = None
 
     def abort_line(self, n: int, index: int, sub: int, what: str, value: int, code: int) -> str:
         line = (f"node {n}: {what} (0x{index:04X}:{sub:02X} = {value}) refused: SDO abort "
@@ -193,32 +234,51 @@ class Commissioner:
     # -- steps ----------------------------------------------------------------------------------
 
     def wait_up(self) -> None:
-        """Every node booted, or is up already (heartbeat seen, or it answers 0x1000)."""
+        """Every node booted, or is up already: a heartbeat, or an answer to an SDO ping (an
+        initiate-upload of 0x1000 sent as a raw frame every ``PROBE_S``, so an unanswered ping
+        leaves no canopen transfer, no client abort and no late answer behind)."""
         deadline = time.monotonic() + self.boot_timeout
-        probe = min(self.sdo_timeout, 0.2)
         pending = list(self.layout.node_ids)
-        while pending:
-            for n in list(pending):
-                m = self.monitor
-                if m.bootups[n]:
-                    self.reports[n].detected_by = "boot-up"
-                elif m.count[n]:
-                    self.reports[n].detected_by = f"heartbeat, {_NMT_NAMES.get(m.state[n] or 0)}"
-                else:
-                    try:
-                        self.read(n, 0x1000, 0, "u32", "device type", timeout=probe)
-                    except CommsTimeout:
+        last_probe = {n: -math.inf for n in pending}
+        ping = bytes([0x40, 0x00, 0x10, 0x00, 0, 0, 0, 0])
+        m = self.monitor
+        for n in pending:
+            self._probe_answered[n] = False
+            self._probing[n] = True
+        try:
+            while pending:
+                for n in list(pending):
+                    rep = self.reports[n]
+                    if m.bootups[n]:
+                        rep.detected_by = "boot-up"
+                    elif m.count[n]:
+                        rep.detected_by = f"heartbeat, {_NMT_NAMES.get(m.state[n] or 0)}"
+                    elif self._probe_answered[n]:
+                        rep.detected_by = "SDO answer"
+                    else:
+                        now = time.monotonic()
+                        if now - last_probe[n] >= PROBE_S:
+                            last_probe[n] = now
+                            try:
+                                self.link.send_checked(cia402.COB_SDO_RX + n, ping)
+                            except can.CanError as exc:
+                                raise CommsError(f"node {n}: SDO ping could not be sent: "
+                                                 f"{exc}") from exc
                         continue
-                    self.reports[n].detected_by = "SDO answer"
-                pending.remove(n)
-            if not pending:
-                break
-            if time.monotonic() >= deadline:
-                n = pending[0]
-                raise CommsTimeout(f"node {n}: no boot-up, heartbeat or SDO answer (device type "
-                                   f"0x1000) within can.boot_timeout_s {self.boot_timeout:g} s")
-            with self.monitor.cond:
-                self.monitor.cond.wait(min(0.05, max(0.0, deadline - time.monotonic())))
+                    self._probing[n] = False
+                    pending.remove(n)
+                if not pending:
+                    break
+                if time.monotonic() >= deadline:
+                    n = pending[0]
+                    raise CommsTimeout(f"node {n}: no boot-up, heartbeat or SDO answer (device "
+                                       f"type 0x1000) within can.boot_timeout_s "
+                                       f"{self.boot_timeout:g} s")
+                with m.cond:
+                    m.cond.wait(min(0.02, max(0.0, deadline - time.monotonic())))
+        finally:
+            for n in self.layout.node_ids:
+                self._probing[n] = False
 
     def check_identity(self, n: int) -> None:
         exp = self.cfg["can"]["identity"]

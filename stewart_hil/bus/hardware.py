@@ -191,8 +191,9 @@ class DriveInterface:
     def configure(self) -> None:
         """UNCONFIGURED -> INACTIVE: budget check, bus, CAN log, commissioning to NMT
         operational. Raises ConfigError (budget, period), CommsError / CommsTimeout (a node)."""
-        if self._state is not Lifecycle.UNCONFIGURED:
-            raise CommsError(f"configure() in state {self._state.value}")
+        if self._state is not Lifecycle.UNCONFIGURED or self._closed:
+            raise CommsError("configure() on a drive interface that is "
+                             + ("closed" if self._closed else self._state.value))
         for line in self.budget.lines():
             self._echo(line)
         warning = check_budget(self.cfg, self.budget)   # raises above can.budget_refuse

@@ -63,6 +63,7 @@ RULES: dict[str, Rule] = {
     "rig.seed": NONNEG,
     # can
     "can.bitrate": Rule(choices=(10000, 20000, 50000, 125000, 250000, 500000, 800000, 1000000)),
+    "can.node_ids": Rule(any_length=True),
     "can.node_ids.*": Rule(ge=1, le=127),
     "can.budget_*": FRACTION,
     "can.log_format": Rule(choices=("asc", "log", "blf")),
@@ -81,6 +82,11 @@ RULES: dict[str, Rule] = {
     "drive.over_torque_periods": Rule(ge=1, le=10**7),
     "drive.lockstep_timeout_s": Rule(gt=0.0, le=3600.0),
     "drive.following_error_m": POS,
+    # drive emulator (issue 3: drives/cia402)
+    "drive.velocity_loop.kp_nm_s_per_rad": Rule(ge=0.0, le=100.0),
+    "drive.velocity_loop.ki_per_s": Rule(ge=0.0, le=1e5),
+    "drive.quick_stop_standstill_mps": POS,
+    "drive.quick_stop_max_s": Rule(gt=0.0, le=60.0),
     # run
     "run.period_s": Rule(ge=0.0002, le=0.1),
     "run.spin_s": Rule(ge=0.0, le=0.01),

@@ -45,10 +45,6 @@ class Recording:
 
     data: NDArray[np.float64]
 
-    @staticmethod
-    def empty(capacity: int = 1024) -> "RecordingBuilder":
-        return RecordingBuilder(capacity)
-
     def col(self, name: str) -> NDArray[np.float64]:
         return self.data[:, COLUMNS.index(name)]
 
@@ -161,7 +157,7 @@ def select_window(rows: NDArray[np.float64], p: Protocol) -> tuple[int, int, str
     tol = p.window.tol_abs_mps + p.window.tol_rel * np.abs(v_cmd)
     ok = cruise & (t >= t_c0 + p.settle_s - 1e-9) & (np.abs(vs - v_cmd) < tol)
     i0, i1 = longest_run(ok)
-    if i1 - i0 < 2:
+    if i1 - i0 < max(2, n_smooth):
         return 0, 0, "the velocity never settled within the tolerance"
     return i0, i1, ""
 

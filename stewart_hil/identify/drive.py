@@ -157,8 +157,9 @@ class VelocityDrive:
             before = com.nmt(n, cia402.NMT_START)
             com.confirm_nmt(n, cia402.HB_OPERATIONAL, before)
             rep = com.reports[n]
-            rep.steps += [f"PDOs {' '.join(s.describe() for s in self.layout.rpdos + self.layout.tpdos)}",
-                          f"0x60C2 {self.cfg['run']['period_s'] * 1e3:g} ms", "mode 9 (CSV)",
+            pdos = " ".join(s.describe() for s in self.layout.rpdos + self.layout.tpdos)
+            period_ms = self.cfg["run"]["period_s"] * 1e3
+            rep.steps += [f"PDOs {pdos}", f"0x60C2 {period_ms:g} ms", "mode 9 (CSV)",
                           "NMT operational"]
             self._echo(rep.line())
             # A few SYNCs with the power stage off: the drive samples its encoder (an emulated
@@ -318,6 +319,11 @@ class VelocityDrive:
         for p in problems:
             logger.warning("%s", p)
         return problems
+
+    @property
+    def cycles(self) -> int:
+        """SYNCs sent so far."""
+        return self._cycle
 
     @property
     def log_path(self) -> Path | None:

@@ -124,8 +124,10 @@ def summary_markdown(plan: Plan, fit: FitResult, info: dict[str, Any],
         f"{fit.velocity_range_mps[0]:.3f}-{fit.velocity_range_mps[1]:.3f} m/s",
         f"- moving bounds: [a + {fit.bounds['coulomb_slope_lo']:.4f} F_L, "
         f"a + {fit.bounds['coulomb_slope_hi']:.4f} F_L] "
-        f"(slope margin {fit.slope_margin:.4f} = max h(F_L)/F_L, h the "
-        f"{fit.bound_sigma:g}-sigma prediction band)",
+        f"(slope margin {fit.slope_margin:.4f} = max over the identified loads of "
+        f"(h + |lack of fit|)/F_L, h the {fit.bound_sigma:g}-sigma band of a + b F_L); viscous "
+        f"[{fit.bounds['viscous_lo_ns_per_m']:.1f}, {fit.bounds['viscous_hi_ns_per_m']:.1f}] "
+        f"N s/m",
     ]
     for k, v in info.items():
         lines.append(f"- {k}: {v}")
@@ -146,10 +148,25 @@ def print_summary(fit: FitResult, truth: dict[str, float] | None = None,
     from rich.table import Table
 
     console = console or Console()
-    table = Table(title="friction identification: F_f = sgn(v) (a + b F_L) + Fv v")
-    for h in parameter_header(fit, truth is not None):
-        table.add_column(h, justify="right" if h not in ("parameter", "unit") else "left")
-    for row in parameter_rows(fit, truth):
+    table = Table(title="friction: F_f = sgn(v) (a + b F_L) + Fv v")
+    cols = ["parameter", f"value +- {fit.confidence * 100:g} % CI", "moving bounds"]
+    if truth is not None:
+        cols += ["rig truth", "error"]
+    for h in cols:
+        table.add_column(h, justify="left" if h == "parameter" else "right", no_wrap=True)
+    b = fit.bounds
+    for key, name, fmt, bnd in (
+            ("coulomb_offset_n", "a [N]", "{:.2f}", ""),
+            ("coulomb_load_slope", "b [-]", "{:.4f}",
+             f"[{b['coulomb_slope_lo']:.4f}, {b['coulomb_slope_hi']:.4f}]"),
+            ("viscous_ns_per_m", "Fv [N s/m]", "{:.2f}",
+             f"[{b['viscous_lo_ns_per_m']:.1f}, {b['viscous_hi_ns_per_m']:.1f}]")):
+        val = getattr(fit, key)
+        half = (fit.ci[key][1] - fit.ci[key][0]) / 2.0
+        row = [name, f"{fmt.format(val)} +- {fmt.format(half)}", bnd]
+        if truth is not None:
+            row += [fmt.format(truth[key]), f"{(val / truth[key] - 1.0) * 100:+.2f} %"
+                    if truth[key] else "-"]
         table.add_row(*row)
     console.print(table)
     used = sum(q.used for q in fit.points)
@@ -292,28 +309,49 @@ def plot_windows(path: Path, plan: Plan, rec: Recording, points: Sequence[Point]
     return path
 
 
-def plot_stroke(path: Path, plan: Plan, rec: Recording, point: Point) -> Path:
-    """One stroke in detail: velocity and force with its window."""
+def plot_stroke_details(path: Path, plan: Plan, rec: Recording, points: Sequence[Point]
+                        ) -> Path:
+    """A few strokes in detail (velocity and motor force over time) with the measuring window
+    shaded and the start of the cruise marked: the slowest and the fastest fitted speed, lifting
+    and lowering, at the heaviest weight."""
     plt = _plt()
-    rows = rec.stroke_rows(point.stroke)
-    t = rows[:, COLUMNS.index("t")]
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 5), sharex=True)
-    a1.plot(t, rows[:, COLUMNS.index("v")], lw=0.6, label="v measured")
-    a1.plot(t, rows[:, COLUMNS.index("v_cmd")], "k--", lw=0.8, label="v command")
-    cruise = rows[:, COLUMNS.index("phase")] == PHASE_CRUISE
-    if cruise.any():
-        a1.axvline(t[np.argmax(cruise)], color="0.5", lw=0.6)
-    a2.plot(t, rows[:, COLUMNS.index("force")], lw=0.6, color="C3")
-    for ax in (a1, a2):
-        if point.valid:
-            ax.axvspan(point.t0, point.t1, color="C2", alpha=0.3, lw=0)
-        ax.grid(alpha=0.3)
-    a1.set_ylabel("v [m/s]")
-    a2.set_ylabel("u [N]")
-    a2.set_xlabel("t [s]")
-    a1.legend(fontsize=7)
-    s = plan.strokes[point.stroke]
-    fig.suptitle(s.label(len(plan.strokes)) + " - window shaded", fontsize=10)
+    valid = [q for q in points if q.valid]
+    if not valid:
+        return path
+    heavy = max(q.weight_kg for q in valid)
+    cand = [q for q in valid if q.weight_kg == heavy]
+    fitted = [q for q in cand if q.used] or cand
+    speeds = sorted({abs(q.v_cmd_mps) for q in fitted})
+    chosen = []
+    for sp in (speeds[0], speeds[-1]):
+        for sign in (1.0, -1.0):
+            q = next((q for q in fitted if abs(q.v_cmd_mps) == sp
+                      and math.copysign(1.0, q.v_cmd_mps) == sign), None)
+            if q is not None:
+                chosen.append(q)
+    fig, axes = plt.subplots(2, len(chosen), figsize=(3.6 * len(chosen), 5.2), squeeze=False)
+    for col, q in enumerate(chosen):
+        rows = rec.stroke_rows(q.stroke)
+        t = rows[:, COLUMNS.index("t")]
+        a1, a2 = axes[0, col], axes[1, col]
+        a1.plot(t, rows[:, COLUMNS.index("v")], lw=0.6, label="v measured")
+        a1.plot(t, rows[:, COLUMNS.index("v_cmd")], "k--", lw=0.8, label="v command")
+        a2.plot(t, rows[:, COLUMNS.index("force")], lw=0.6, color="C3")
+        cruise = rows[:, COLUMNS.index("phase")] == PHASE_CRUISE
+        for ax in (a1, a2):
+            ax.axvspan(q.t0, q.t1, color="C2", alpha=0.3, lw=0)
+            if cruise.any():
+                ax.axvline(t[np.argmax(cruise)], color="0.5", lw=0.6, ls=":")
+            ax.grid(alpha=0.3)
+        s = plan.strokes[q.stroke]
+        a1.set_title(f"{s.weight_kg:g} kg, {s.action} at {s.speed_mps:g} m/s", fontsize=9)
+        a2.set_xlabel("t [s]")
+        if col == 0:
+            a1.set_ylabel("v [m/s]")
+            a2.set_ylabel("motor force u [N]")
+            a1.legend(fontsize=7)
+    fig.suptitle("measuring windows (shaded): cruise after settle (dotted: cruise start), "
+                 "smoothed |v - v_cmd| within tolerance", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)

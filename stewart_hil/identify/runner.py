@@ -23,7 +23,7 @@ import math
 from dataclasses import dataclass
 from typing import Callable, Protocol as TypingProtocol
 
-from stewart_hil.errors import CommsError, StewartError
+from stewart_hil.errors import StewartError
 from stewart_hil.identify.analysis import (
     PHASE_ACCEL,
     PHASE_CRUISE,
@@ -34,7 +34,7 @@ from stewart_hil.identify.analysis import (
     RecordingBuilder,
 )
 from stewart_hil.identify.protocol import Plan, Stroke
-from stewart_hil.identify.weights import WeightChanger
+from stewart_hil.identify.weights import WeightChangeAborted, WeightChanger
 
 
 class ProtocolAborted(StewartError):
@@ -81,12 +81,16 @@ class Runner:
     FOLLOWING_CYCLES = 25
 
     def __init__(self, plan: Plan, io: CylinderIO, changer: WeightChanger,
-                 on_stroke: StrokeHook | None = None) -> None:
+                 on_stroke: StrokeHook | None = None,
+                 idle: Callable[[], None] | None = None) -> None:
         self.plan = plan
         self.p = plan.protocol
         self.io = io
         self.changer = changer
         self.on_stroke = on_stroke or (lambda stroke, what: None)
+        #: called once per cycle while waiting for a weight change (a lockstep run against an
+        #: operator sleeps here instead of spinning SYNCs as fast as the drive answers)
+        self.idle = idle or (lambda: None)
         self.rec = RecordingBuilder(plan.cycles + 4096)
         self.k = 0
         self.x = math.nan
@@ -123,10 +127,10 @@ class Runner:
             self._hold(p.hold_s, None)
         except BaseException as exc:
             self._abort()
-            if isinstance(exc, StewartError) and not isinstance(exc, ProtocolAborted):
-                where = self._where()
-                if _retypable(exc):
-                    raise type(exc)(f"{where}: {exc}") from exc
+            if isinstance(exc, StewartError) and not isinstance(
+                    exc, (ProtocolAborted, WeightChangeAborted)):
+                # a comms error deep in a cycle: say where the protocol was
+                raise ProtocolAborted(f"{self._where()}: {exc}") from exc
             raise
         finally:
             self.changer.close()
@@ -243,6 +247,7 @@ class Runner:
                 self.weight = float(got)
                 return
             self._cycle(0.0, -1, PHASE_IDLE)
+            self.idle()
 
     def _abort(self) -> None:
         """Zero velocity for a few cycles (the drive's loop brakes), ignoring further faults."""
@@ -258,8 +263,3 @@ class Runner:
             if abs(s.velocity_mps) < 1e-3:
                 break
 
-
-def _retypable(exc: BaseException) -> bool:
-    """Errors whose constructor takes one message (re-raised with the stroke prepended)."""
-    return type(exc) in (StewartError, CommsError) or (
-        isinstance(exc, CommsError) and type(exc).__init__ is CommsError.__init__)

@@ -85,14 +85,16 @@ def identify(cfg: Config, out_dir: str | Path | None = None, *, in_process: bool
              lockstep: bool | None = None, changer: WeightChanger | None = None,
              on_stroke: StrokeHook | None = None, echo: Callable[[str], None] | None = None,
              plots: bool = True, wrap_changer: Callable[[WeightChanger], WeightChanger] | None
-             = None) -> Outcome:
+             = None, on_finish: Callable[[Any, Any], None] | None = None) -> Outcome:
     """Plan, check (refuses before anything moves), run, analyse, fit and write the outputs.
 
     ``in_process`` (default: ``can.interface`` is ``virtual``): start the single-cylinder rig in
     this process on a private virtual channel and change its weight directly; otherwise talk to
     ``can.interface``/``can.channel`` (an external rig process or a real drive) and ask the
     operator at each weight change. ``lockstep`` (default: ``in_process``): SYNC as soon as the
-    TPDOs are in; otherwise SYNC paced at ``identify.period_s``."""
+    TPDOs are in; otherwise SYNC paced at ``identify.period_s``. ``on_finish(rig, drive)`` is
+    called after the last stroke, before anything is stopped (tests inspect the rig there; rig
+    is None for an external drive)."""
     plan = load_plan(cfg)                       # ProtocolRefused before anything moves
     p = plan.protocol
     out = Path(out_dir) if out_dir is not None else default_out_dir(cfg)
@@ -139,7 +141,9 @@ def identify(cfg: Config, out_dir: str | Path | None = None, *, in_process: bool
     if wrap_changer is not None:
         changer = wrap_changer(changer)
     drive = VelocityDrive(run_cfg, bus, log_path=out / "identify", pacer=pacer, echo=echo)
-    runner = Runner(plan, drive, changer, on_stroke=on_stroke)
+    asks = not in_process or p.weight_change == "prompt"
+    idle = (lambda: time.sleep(p.period_s)) if (lockstep and asks) else None
+    runner = Runner(plan, drive, changer, on_stroke=on_stroke, idle=idle)
     t0 = time.perf_counter()
     rec: Recording | None = None
     error: BaseException | None = None
@@ -147,6 +151,8 @@ def identify(cfg: Config, out_dir: str | Path | None = None, *, in_process: bool
         if rig is not None:
             rig.start()
         rec = runner.run()
+        if on_finish is not None:
+            on_finish(rig, drive)
     except BaseException as exc:
         error = exc
         raise
@@ -209,6 +215,8 @@ def analyse(plan: Plan, rec: Recording, out: Path, *, truth: dict[str, float] | 
     if plots:
         files["friction.png"] = report.plot_friction(out / "friction.png", plan, fit)
         files["windows.png"] = report.plot_windows(out / "windows.png", plan, rec, fit.points)
+        files["window_detail.png"] = report.plot_stroke_details(out / "window_detail.png", plan,
+                                                                rec, fit.points)
     summary = {"plan": describe(plan), "friction": fit.friction_yaml(), "timing": timing,
                "truth": truth, "info": info,
                "relative_error": ({k: getattr(fit, k) / v - 1.0 for k, v in truth.items() if v}

@@ -3,15 +3,31 @@
 One cycle (read -> update -> write, time sampled once per tick)::
 
     [real time: wait for the absolute deadline]   SYNC
-    wait for the TPDOs (lockstep: all of them; real time: until a fraction of the period)
+    wait for the TPDOs (lockstep: all of them, or until they stop coming; real time: until a
+                        fraction of the period)
     m = hw.read()                 leg lengths (m), statuswords, ages, events
     u = controller.update(k, y)   leg forces (N); the law sees no CAN, no clock, no files
     hw.write(u)                   per-mille torque RPDOs (applied by the drives on the next SYNC)
     FK of the measured legs (warm-started), safety checks, one record row
 
-Every exit path (end of motion, Ctrl-C/SIGTERM, a fault, an exception) goes through the same
-stop: a smooth ramp to hold where the loop is still healthy, 402 disable, NMT stop, then the
-record (run.csv, run.json, plots) and the CAN log are written and closed.
+Start (everything that can refuse does so before anything moves; exit status 2): the trajectory
+and its workspace, the CAN interface, commissioning (nodes, identity, PDO maps, bus budget), a few
+SYNC cycles with the drives disabled (every TPDO must answer; the legs within their soft limits),
+FK to the current pose, the move to the start planned and checked, the PDO maps read back. Then
+the drives are enabled and the loop runs.
+
+Every exit path goes through one stop:
+
+- a normal stop (end of motion, ``--cycles``, Ctrl-C/SIGTERM): a smooth ramp to hold, a short
+  hold, 402 disable, NMT stop;
+- a safe stop (any fault :class:`~stewart_hil.runtime.safety.SafetyMonitor` reports, or an error
+  in the loop): quick stop of every drive at once (the drives brake on their own), SYNC cycles go
+  on with zero torque until every drive that still answers shows its torque off (at most
+  ``drive.quick_stop_max_s``), then 402 disable and NMT stop; exit status 1.
+
+Then the record (run.csv with every cycle, run.json with the reason, plots) and the CAN log are
+written and closed. Exit status: 0 normal, 1 safe stop, 2 refused (raised; the CLI prints one
+line), 128 + n when signal n stopped the run. docs/safety.md lists every reaction.
 """
 
 from __future__ import annotations
@@ -27,9 +43,22 @@ from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
 
-from stewart_hil.errors import StewartError
+from stewart_hil import cia402
+from stewart_hil.errors import CommsError, StewartError
 from stewart_hil.runtime.pacing import Pacer, RealtimeReport, apply_realtime, release_realtime
 from stewart_hil.runtime.record import RunRecord, percentiles, tracking_errors
+from stewart_hil.runtime.safety import (
+    FLAG_BAD_FRAME,
+    FLAG_TX_ERROR,
+    TORQUE_OFF_STATES,
+    SafeStop,
+    SafetyMonitor,
+    check_interface,
+    check_start_legs,
+    exit_code_for_signal,
+    jsonable_events,
+    verify_pdo_maps,
+)
 from stewart_hil.units import pose_to_report
 
 if TYPE_CHECKING:
@@ -37,16 +66,36 @@ if TYPE_CHECKING:
 
     from stewart_hil.config.loader import Config
 
-PHASES = {"start": 0, "motion": 1, "stop": 2, "hold": 3}
+PHASES = {"start": 0, "motion": 1, "stop": 2, "hold": 3, "safe_stop": 4, "enable": 5}
+N_LEGS = 6
 
 
 def record_columns() -> list[str]:
     cols = ["cycle", "t", "phase"]
     for name in ("q_d", "q", "y_d", "y", "u", "fc_hat", "fv_hat", "fl_hat"):
-        cols += [f"{name}{i}" for i in range(6)]
+        cols += [f"{name}{i}" for i in range(N_LEGS)]
     cols += ["fk_ok", "fk_iter", "max_age", "status", "lateness_s", "compute_s",
              "tpdo_latency_s", "rpdo_send_s", "cycle_s", "window"]
+    # appended by the safety work: the SYNC count (the fault injectors' cycle), flags
+    # (runtime.safety.FLAG_*), and the age of each leg's TPDO in cycles
+    cols += ["sync", "flags"] + [f"age{i}" for i in range(N_LEGS)]
     return cols
+
+
+_COLS = {c: i for i, c in enumerate(record_columns())}
+
+
+def _span(prefix: str) -> slice:
+    i = _COLS[f"{prefix}0"]
+    return slice(i, i + N_LEGS)
+
+
+_Q_D, _Q, _Y_D, _Y, _U = _span("q_d"), _span("q"), _span("y_d"), _span("y"), _span("u")
+_FC, _FV, _FL, _AGE = _span("fc_hat"), _span("fv_hat"), _span("fl_hat"), _span("age")
+(_FK_OK, _FK_ITER, _MAX_AGE, _STATUS, _LATE, _COMPUTE, _TPDO_LAT, _RPDO_SEND, _CYCLE_S, _WINDOW,
+ _SYNC, _FLAGS) = (_COLS[c] for c in (
+     "fk_ok", "fk_iter", "max_age", "status", "lateness_s", "compute_s", "tpdo_latency_s",
+     "rpdo_send_s", "cycle_s", "window", "sync", "flags"))
 
 
 @dataclass
@@ -63,6 +112,22 @@ class RunOptions:
     handle_signals: bool = True
     plots: bool = True
     fault_hook: Callable[[int], None] | None = None   # called every cycle (fault campaigns)
+    # -- safety and fault injection (docs/safety.md) --
+    #: fault spec for the bus run() opens itself (compact string, docs/faults.md); None: the
+    #: configuration's faults: section. Ignored when a bus is passed in (the caller wraps it).
+    faults: str | None = None
+    #: (side, FaultyBus) pairs whose injected-fault logs go into run.json
+    injectors: list[tuple[str, Any]] = field(default_factory=list)
+    #: lockstep: wait this long for the first TPDO of a cycle, then as long as frames keep
+    #: coming at most ``lockstep_gap_s`` apart (a missing TPDO costs one gap, not a timeout)
+    lockstep_first_s: float = 0.25
+    lockstep_gap_s: float = 0.02
+    #: a leg that moves more than this times the cylinder's speed limit in one cycle is an
+    #: implausible measurement (safe stop)
+    leg_rate_margin: float = 1.5
+    #: SYNC cycles with the drives disabled before enabling (all TPDOs must answer)
+    pre_cycles: int = 3
+    verify_maps: bool = True           # read every PDO map back before enabling
 
 
 @dataclass
@@ -76,11 +141,30 @@ class _StopRequest:
     def __init__(self) -> None:
         self.reason: str | None = None
         self.fault: bool = False
+        self.safe: SafeStop | None = None
 
     def request(self, reason: str, fault: bool = False) -> None:
         if self.reason is None or (fault and not self.fault):
             self.reason = reason
             self.fault = fault or self.fault
+
+    def safe_stop(self, s: SafeStop) -> None:
+        if self.safe is None:
+            self.safe = s
+            self.reason = f"safe stop: {s.message}"
+            self.fault = True
+
+
+class _Cycle:
+    """Where the loop is (so an exception mid-cycle still leaves that cycle's row)."""
+
+    def __init__(self) -> None:
+        self.cycle = 0          # loop cycle (record row)
+        self.sync = 0           # hw.cycle of the current cycle
+        self.phase = PHASES["start"]
+        self.row_pending = False
+        self.sync0 = 0          # hw.cycle before the first loop cycle
+        self.moving = False     # the drives are enabled (or a dry run has begun its motion)
 
 
 def _default_out_dir(cfg: "Config", opts: RunOptions) -> Path:
@@ -98,7 +182,7 @@ def run(cfg: "Config", opts: RunOptions, *, bus: "can.BusABC | None" = None,
         echo: Callable[[str], None] = print) -> RunResult:
     """Run one motion with one controller against the drives behind ``bus`` (or the bus of
     ``can.interface``/``can.channel``). Configuration errors and refusals before motion raise
-    (one line); everything after commissioning ends in a record and an exit code."""
+    (one line); everything after the drives are enabled ends in a record and an exit code."""
     from stewart_hil.bus.hardware import DriveInterface
     from stewart_hil.control.laws import make_controller
     from stewart_hil.model import Model, forward_kinematics
@@ -110,25 +194,47 @@ def run(cfg: "Config", opts: RunOptions, *, bus: "can.BusABC | None" = None,
     motion = load_trajectory(opts.trajectory, cfg)
     prepare(motion, cfg, model)                      # the motion itself within the workspace
     controller = make_controller(opts.controller, cfg, model)
+    injectors = list(opts.injectors)
+    own_bus = None
+    if bus is None:
+        from stewart_hil.inject import as_plan, plan_from_config
+
+        plan = as_plan(opts.faults, source="--faults") if opts.faults is not None \
+            else plan_from_config(cfg)
+        check_interface(cfg)
+        if plan:
+            from stewart_hil.bus.link import open_bus
+            from stewart_hil.inject import wrap
+
+            own_bus = bus = wrap(open_bus(cfg), plan)
+            injectors.append(("master", own_bus))
     out_dir = Path(opts.out_dir) if opts.out_dir is not None else _default_out_dir(cfg, opts)
     out_dir.mkdir(parents=True, exist_ok=True)
 
     hw = DriveInterface(cfg, bus=bus, log_path=out_dir / "can", echo=echo)
     stop = _StopRequest()
+    cyc = _Cycle()
     rt_report = RealtimeReport()
     record: RunRecord | None = None
     events: list[dict[str, Any]] = []
-    exit_code = 0
     old_handlers: dict[int, Any] = {}
     summary: dict[str, Any] = {}
+    pending: BaseException | None = None
+    refusal: BaseException | None = None
+    problems: list[str] = []
+    final_states: dict[str, str | None] = {}
 
     def on_signal(signum: int, _frame: Any) -> None:
         stop.request(f"signal {signal.Signals(signum).name}")
 
     try:
         hw.configure()                               # budget, commissioning (raises: exit 2)
-        # -- read the legs, FK to the current pose, plan the move to the start ----------------
-        y0 = _initial_lengths(hw)
+        if opts.verify_maps:
+            verify_pdo_maps(hw)                      # read back (service mode: fast SDO)
+        hw.begin_cyclic()
+        # -- a few SYNCs with the drives disabled: every TPDO answers, the legs are measured --
+        y0 = _pre_cycles(hw, opts, float(cfg["drive"]["lockstep_timeout_s"]))
+        check_start_legs(cfg, y0)
         fk0 = forward_kinematics(model, y0, np.zeros(6))
         if not fk0.ok:
             raise StewartError(f"forward kinematics of the initial leg lengths "
@@ -147,59 +253,139 @@ def run(cfg: "Config", opts: RunOptions, *, bus: "can.BusABC | None" = None,
         n_cycles = len(table) if opts.max_cycles is None else min(len(table), opts.max_cycles)
         stop_n = int(math.ceil(float(cfg["run"]["stop_ramp_s"]) / period))
         hold_n = int(math.ceil(opts.hold_s / period))
-        record = RunRecord(out_dir, record_columns(), n_cycles + stop_n + hold_n + 8)
+        qs_n = _quick_stop_cycles(cfg)
         if opts.handle_signals and threading.current_thread() is threading.main_thread():
             for s in (signal.SIGINT, signal.SIGTERM):
                 old_handlers[s] = signal.signal(s, on_signal)
-
-        if not opts.dry_run:
-            hw.activate()
-            echo("drives           operation enabled (CST)")
-        else:
-            echo("drives           left disabled: dry run, torques recorded, not sent")
-        hw.begin_cyclic()
+        if stop.reason is not None:          # a signal during the start-up: nothing moved
+            raise KeyboardInterrupt
+        enable_n = _enable_cycles(cfg)
+        record = RunRecord(out_dir, record_columns(),
+                           n_cycles + stop_n + hold_n + qs_n + enable_n + 8)
         rt_report = apply_realtime(cfg["run"]["realtime"], enable=not opts.lockstep)
         for line in rt_report.lines():
             echo(f"realtime         {line}")
-        exit_code = _cycle_loop(bare, opts, hw, controller, model, table, n_cycles, record, stop,
-                                events, stop_from, prepare, stop_n, hold_n, q0)
+        if opts.dry_run:
+            echo("drives           left disabled: dry run, torques recorded, not sent")
+        cyc.sync0 = hw.cycle
+        _cycle_loop(bare, opts, hw, controller, model, table, n_cycles, record, stop, events,
+                    stop_from, prepare, stop_n, hold_n, qs_n, q0, y0, cyc, echo)
     except KeyboardInterrupt:
         stop.request("interrupted")
-    except StewartError:
-        if record is None:      # refused before motion: nothing moved, no record
-            _close_quietly(hw)
-            raise
-        stop.request("error", fault=True)
-        exit_code = 1
-        raise
+    except Exception as exc:  # noqa: BLE001 - every error after commissioning ends in a record
+        if record is None or not cyc.moving:   # refused before motion: nothing moved
+            refusal = exc
+            if record is None:
+                _close_quietly(hw)
+                if own_bus is not None:
+                    own_bus.shutdown()
+                raise
+            stop.request(f"refused: {exc}")
+        else:
+            s = SafeStop("error", f"{type(exc).__name__}: {exc}" if not isinstance(
+                exc, StewartError) else str(exc), cyc.cycle, cyc.sync, cyc.cycle * period)
+            stop.safe_stop(s)
+            echo(s.line())
+            if not isinstance(exc, StewartError):
+                pending = exc   # a bug: re-raised (with its traceback) once all is closed
     finally:
         release_realtime()
-        for s, h in old_handlers.items():
-            signal.signal(s, h)
-        problems = []
-        if hw.state.value in ("active", "fault"):
-            problems += hw.deactivate(quick_stop=stop.fault)
-        hw.end_cyclic()
-        problems += hw.close()
-        if record is not None:
-            summary = _summary(cfg, opts, hw, controller, record, stop, events, rt_report,
-                               problems)
-            record.close(summary)
-            if opts.plots:
-                _plots(record, out_dir, period, f"{opts.trajectory} / {opts.controller}")
-    if stop.fault and exit_code == 0:
-        exit_code = 1
-    return RunResult(exit_code, out_dir, summary)
+        for s_, h in old_handlers.items():
+            signal.signal(s_, h)
+        if record is not None and cyc.row_pending:
+            _partial_row(record, cyc, period)
+        try:
+            if hw.state.value in ("active", "fault"):
+                problems += hw.deactivate(quick_stop=stop.fault)
+            hw.end_cyclic()
+            if record is not None:
+                final_states = _final_states(hw, problems)
+        finally:
+            hw.end_cyclic()
+            problems += hw.close()
+            if own_bus is not None:
+                own_bus.shutdown()
+            if record is not None:
+                summary = _summary(cfg, opts, hw, controller, record, stop, events, rt_report,
+                                   problems, cyc, final_states, injectors)
+                summary["exit_code"] = _exit_code(stop, refusal)
+                record.close(summary)
+                if opts.plots:
+                    _plots(record, out_dir, period, f"{opts.trajectory} / {opts.controller}")
+    if pending is not None:
+        raise pending
+    if refusal is not None:
+        raise refusal
+    return RunResult(_exit_code(stop, refusal), out_dir, summary)
 
 
-def _initial_lengths(hw: Any) -> np.ndarray:
-    """Leg lengths read by SDO (0x6064) before anything moves."""
-    from stewart_hil import cia402
+def _exit_code(stop: _StopRequest, refusal: BaseException | None) -> int:
+    """0 normal, 1 safe stop, 2 refused, 128 + n stopped by signal n (130: interrupted)."""
+    if refusal is not None:
+        return 2
+    if stop.fault:
+        return 1
+    return exit_code_for_signal(stop.reason) or 0
 
-    com = hw.commissioner
-    counts = [com.read(n, cia402.OD_POSITION_ACTUAL, 0, "i32", "position actual")
-              for n in hw.node_ids]
-    return np.asarray(hw.scaling.counts_to_length(counts), dtype=float)
+
+def _quick_stop_cycles(cfg: "Config") -> int:
+    """The longest a safe stop waits for the drives' quick stops (drive.quick_stop_max_s, plus
+    the stale tolerance to see the statusword that confirms it)."""
+    period = float(cfg["run"]["period_s"])
+    return int(math.ceil(float(cfg["drive"]["quick_stop_max_s"]) / period)) + \
+        int(cfg["can"]["stale_cycles"]) + 2
+
+
+def _enable_cycles(cfg: "Config") -> int:
+    """The most cycles the in-loop enabling may take (hw.request_enable: can.state_timeout_s)."""
+    period = float(cfg["run"]["period_s"])
+    return max(10, int(float(cfg["can"]["state_timeout_s"]) / period)) + 4
+
+
+def _wait_tpdos(hw: Any, lockstep: bool, wait_rt: float, first_s: float, gap_s: float,
+                t_sync: float) -> bool:
+    """Real time: wait up to ``wait_rt``. Lockstep: wait up to ``first_s`` for the first frame
+    of the cycle, then as long as frames keep coming at most ``gap_s`` apart. True when every
+    synchronous TPDO of this cycle is in."""
+    if not lockstep:
+        return bool(hw.wait_tpdos(wait_rt))
+    counters = hw.link.counters
+    seen = counters.rx
+    got_any = False
+    perf = time.perf_counter
+    while True:
+        if hw.wait_tpdos(gap_s):
+            return True
+        rx = counters.rx
+        if rx != seen:
+            seen = rx
+            got_any = True
+            continue
+        if got_any or perf() - t_sync >= first_s:
+            return False
+
+
+def _pre_cycles(hw: Any, opts: RunOptions, timeout_s: float) -> np.ndarray:
+    """SYNC cycles with the drives disabled until every synchronous TPDO answered in one cycle
+    (at least ``opts.pre_cycles``); returns the measured legs. Refuses (CommsError) when a node's
+    TPDOs never come."""
+    first = max(opts.lockstep_first_s, 0.05)
+    n_min = max(1, opts.pre_cycles)
+    m = None
+    complete_runs = 0
+    for k in range(n_min + 10):
+        t0 = time.perf_counter()
+        hw.sync()
+        ok = _wait_tpdos(hw, True, 0.0, first, max(opts.lockstep_gap_s, 0.01), t0)
+        hw.write(np.zeros(hw.n))
+        m = hw.read()
+        complete_runs = complete_runs + 1 if ok and int(m.age_cycles.max()) == 0 else 0
+        if complete_runs >= n_min:
+            return np.array(m.lengths_m, dtype=float)
+    assert m is not None
+    missing = [hw.node_ids[i] for i, a in enumerate(m.age_cycles) if a > 0]
+    raise CommsError(f"node(s) {missing}: synchronous TPDO not answering SYNC before enabling "
+                     f"({n_min + 10} SYNCs sent); check the PDO configuration and the wiring")
 
 
 def _close_quietly(hw: Any) -> None:
@@ -209,142 +395,241 @@ def _close_quietly(hw: Any) -> None:
         pass
 
 
+def _send_quick_stop(hw: Any, reason: str) -> None:
+    """Every drive to quick stop now (the event RPDO that maps 0x6040; hot-path safe)."""
+    from stewart_hil.bus.hardware import Lifecycle
+
+    if hw.state is Lifecycle.ACTIVE:
+        hw.quick_stop(reason)
+    else:
+        # The interface latched FAULT on its own (EMCY, statusword, boot-up): its quick_stop()
+        # then sends nothing, so send the quick-stop controlword directly.
+        hw._send_controlword(cia402.CW_QUICK_STOP)
+
+
+def _partial_row(record: RunRecord, cyc: _Cycle, period: float) -> None:
+    row = record.row()
+    row[_COLS["cycle"]] = cyc.cycle
+    row[_COLS["t"]] = cyc.cycle * period
+    row[_COLS["phase"]] = cyc.phase
+    row[_COLS["sync"]] = cyc.sync
+    cyc.row_pending = False
+    cyc.cycle += 1
+
+
+def _final_states(hw: Any, problems: list[str]) -> dict[str, str | None]:
+    """Each drive's CiA 402 state after the stop, read by SDO (None: no answer)."""
+    out: dict[str, str | None] = {}
+    if hw.commissioner is None:
+        return out
+    for n in hw.node_ids:
+        if any(p.startswith(f"node {n}:") for p in problems):
+            out[str(n)] = None
+            continue
+        try:
+            sw = hw.commissioner.read(n, cia402.OD_STATUSWORD, 0, "u16", "statusword")
+            st = cia402.decode_state(sw)
+            out[str(n)] = st.name if st is not None else f"0x{sw:04X}"
+        except (StewartError, OSError):
+            out[str(n)] = None
+    return out
+
+
 def _cycle_loop(cfg: "Config", opts: RunOptions, hw: Any, controller: Any, model: Any,
                 table: Any, n_cycles: int, record: RunRecord, stop: _StopRequest,
                 events: list[dict[str, Any]], stop_from: Any, prepare: Any, stop_n: int,
-                hold_n: int, q0: np.ndarray) -> int:
+                hold_n: int, qs_n: int, q0: np.ndarray, y0: np.ndarray, cyc: _Cycle,
+                echo: Callable[[str], None]) -> None:
     from stewart_hil.model import forward_kinematics
 
     period = float(cfg["run"]["period_s"])
     lockstep = opts.lockstep
-    late_limit = float(cfg["run"]["late_fraction"]) * period
     wait_rt = opts.tpdo_wait_fraction * period
-    wait_lock = float(cfg["drive"]["lockstep_timeout_s"]) * 0.5
-    g = cfg["platform"]["geometry"]
-    soft_lo, soft_hi = g["leg_min_m"], g["leg_max_m"]
+    first_s, gap_s = opts.lockstep_first_s, opts.lockstep_gap_s
     stale_limit = int(cfg["can"]["stale_cycles"])
+    enabled = not opts.dry_run
+    monitor = SafetyMonitor(cfg, hw.node_ids, rate_margin=opts.leg_rate_margin, enabled=enabled,
+                            not_sent_reason=lambda: f"drive interface {hw.state.value}: "
+                                                    f"{hw.fault_reason}")
+    counters = hw.link.counters
+    monitor.arm(y0, counters.tx_errors, counters.bad_length + counters.unknown_id)
     pacer = Pacer(period, float(cfg["run"]["spin_s"]))
     q_prev = q0.copy()
-    phase = PHASES["start"]
+    zeros = np.zeros(N_LEGS)
     motion_start = int(round(float(cfg["run"]["move_to_start_s"]) / period))
     k = 0                 # row of the active table
-    cycle = 0
-    stopping = False
+    stopping = False      # smooth stop (ramp, hold)
+    safe = False          # safe stop (quick stop, zero torque)
+    safe_left = 0
+    safe_cycles = 0
     hold_left = hold_n
     if not lockstep:
         pacer.start()
     perf = time.perf_counter
+    rec = controller.record()      # views of the law's arrays (updated in place)
+    # the drives are enabled inside the loop (SYNC never pauses, so no drive's SYNC watchdog
+    # can fire while they walk the CiA 402 machine); zero torque until all are enabled
+    enabling = enabled
+    if enabling:
+        monitor.enabled = False
+        hw.request_enable()
+        cyc.phase = PHASES["enable"]
+    else:
+        cyc.moving = True
     while True:
-        if stop.reason is not None and not stopping:
-            # one stop path: smooth ramp to hold from the current desired state
-            stopping = True
-            kk = min(k, len(table) - 1)
-            seg = stop_from(table.q_d[kk], table.q_d_dot[kk], table.q_d_ddot[kk],
-                            float(cfg["run"]["stop_ramp_s"]))
+        if enabling:
+            state = hw.state.value
+            if state == "active":
+                enabling = False
+                cyc.moving = True
+                monitor.enabled = True
+                cyc.phase = PHASES["start"]
+                echo(f"drives           operation enabled (CST) after {cyc.cycle} cycles")
+            elif state == "fault":
+                raise CommsError(f"enabling the drives failed: {hw.fault_reason}")
+            elif stop.reason is not None:
+                break               # a signal while enabling: nothing moved yet
+        if stop.reason is not None and not safe and (stop.fault or not stopping):
             if stop.fault:
-                break     # unhealthy loop: no ramp, straight to disable
-            try:
-                table = prepare(seg, cfg, model)
-            except StewartError as exc:
-                stop.request(f"stop ramp refused: {exc}", fault=True)
-                break
-            controller.bind(table)
-            k = 0
-            phase = PHASES["stop"]
-        if not stopping and k >= n_cycles:
-            stop.request("end of motion")
+                safe = True
+            else:
+                # one stop path: smooth ramp to hold from the current desired state
+                stopping = True
+                kk = min(k, len(table) - 1)
+                seg = stop_from(table.q_d[kk], table.q_d_dot[kk], table.q_d_ddot[kk],
+                                float(cfg["run"]["stop_ramp_s"]))
+                try:
+                    table = prepare(seg, cfg, model)
+                except StewartError as exc:
+                    s = SafeStop("stop_ramp", f"stop ramp refused: {exc}", cyc.cycle, hw.cycle,
+                                 cyc.cycle * period)
+                    stop.safe_stop(s)
+                    echo(s.line())
+                    safe = True
+                else:
+                    controller.bind(table)
+                    k = 0
+                    cyc.phase = PHASES["stop"]
+            if safe:
+                cyc.phase = PHASES["safe_stop"]
+                safe_left = qs_n
+                if not enabled:
+                    break         # nothing is enabled: nothing to stop
+                _send_quick_stop(hw, stop.reason or "safe stop")
+        if not stopping and not safe and k >= n_cycles:
+            stop.request("end of motion" if n_cycles >= len(table) else
+                         f"cycle limit ({n_cycles} cycles)")
             continue
-        if stopping and k >= len(table):
+        if stopping and not safe and k >= len(table):
             if hold_left <= 0:
                 break
             hold_left -= 1
-            phase = PHASES["hold"]
+            cyc.phase = PHASES["hold"]
         lateness = math.nan
         if not lockstep:
             _, lateness = pacer.wait()
         t_sync = perf()
-        hw.sync()
+        cyc.sync = hw.sync()
+        cyc.row_pending = True
         if opts.fault_hook is not None:
-            opts.fault_hook(cycle)
-        complete = hw.wait_tpdos(wait_lock if lockstep else wait_rt)
+            opts.fault_hook(cyc.cycle)
+        _wait_tpdos(hw, lockstep, wait_rt, first_s, gap_s, t_sync)
         t_rx = perf()
         m = hw.read()
         y = m.lengths_m
         kk = min(k, len(table) - 1)
-        u = controller.update(kk, y)
+        u = zeros if (safe or enabling) else controller.update(kk, y)
         t_c = perf()
-        hw.write(u)
+        sent = hw.write(u)
         t_w = perf()
         # -- after the command is out: FK, safety, record -------------------------------------
         fk = forward_kinematics(model, y, q_prev, tol=1e-10, max_iter=8)
         if fk.ok:
             q_prev = fk.q
-        max_age = int(m.age_cycles.max()) if len(m.age_cycles) else 0
+        ages = m.age_cycles
+        max_age = int(ages.max())
         if m.events:
             for ev in m.events:
-                events.append({"cycle": cycle, "kind": ev.kind, "node": ev.node,
-                               "code": ev.code, "message": str(ev)})
-            stop.request(f"drive event: {m.events[0]}", fault=True)
-        elif max_age > stale_limit:
-            stale_legs = [i + 1 for i in np.flatnonzero(m.stale)]
-            stop.request(f"TPDO of leg(s) {stale_legs} older than {stale_limit} cycles",
-                         fault=True)
-        elif np.any(m.faulted):
-            stop.request(f"drive fault in statusword of leg(s) "
-                         f"{[i + 1 for i in np.flatnonzero(m.faulted)]}", fault=True)
-        elif not fk.ok:
-            stop.request(f"forward kinematics failed: {fk.reason}", fault=True)
-        elif np.any(y < soft_lo) or np.any(y > soft_hi):
-            bad = [i + 1 for i in np.flatnonzero((y < soft_lo) | (y > soft_hi))]
-            stop.request(f"leg(s) {bad} outside the soft limits [{soft_lo}, {soft_hi}] m",
-                         fault=True)
-        elif controller.fault:
-            stop.request("controller fault (non-finite input or output)", fault=True)
-        elif not complete and lockstep:
-            stop.request("lockstep: TPDOs missing after the timeout", fault=True)
+                events.append({"cycle": cyc.cycle, "sync": cyc.sync, "kind": ev.kind,
+                               "node": ev.node, "code": ev.code, "message": str(ev)})
+        t_now = cyc.cycle * period
+        found = monitor.check(cyc.cycle, cyc.sync, t_now, m, y, max_age, fk.ok,
+                              getattr(fk, "reason", "") if not fk.ok else "",
+                              controller.fault, sent or safe, counters.tx_errors,
+                              counters.bad_length + counters.unknown_id)
+        if found is not None and not safe:
+            if enabling:
+                raise CommsError(f"while enabling the drives: {found.message}")
+            stop.safe_stop(found)
         row = record.row()
-        row[0] = cycle
-        row[1] = cycle * period
-        row[2] = phase
-        row[3:9] = table.q_d[kk]
-        row[9:15] = fk.q if fk.ok else np.nan
-        row[15:21] = table.y_d[kk]
-        row[21:27] = y
-        row[27:33] = u
-        rec = controller.record()
-        row[33:39] = rec["Fc_hat"]
-        row[39:45] = rec["Fv_hat"]
-        row[45:51] = rec["F_L_hat"]
-        row[51] = 1.0 if fk.ok else 0.0
-        row[52] = fk.iterations
-        row[53] = max_age
-        row[54] = controller.status
-        row[55] = lateness
-        row[56] = t_c - t_rx
-        row[57] = t_rx - t_sync
-        row[58] = t_w - t_c
-        row[59] = perf() - t_sync
-        row[60] = 1.0 if (phase == PHASES["motion"] and table.window[kk]) else 0.0
-        if not stopping:
-            if k + 1 >= motion_start:
-                phase = PHASES["motion"]
+        row[0] = cyc.cycle
+        row[1] = t_now
+        row[2] = cyc.phase
+        row[_Q_D] = table.q_d[kk]
+        row[_Q] = fk.q if fk.ok else np.nan
+        row[_Y_D] = table.y_d[kk]
+        row[_Y] = y
+        row[_U] = u
+        row[_FC] = rec["Fc_hat"]
+        row[_FV] = rec["Fv_hat"]
+        row[_FL] = rec["F_L_hat"]
+        row[_FK_OK] = 1.0 if fk.ok else 0.0
+        row[_FK_ITER] = fk.iterations
+        row[_MAX_AGE] = max_age
+        row[_STATUS] = controller.status
+        row[_LATE] = lateness
+        row[_COMPUTE] = t_c - t_rx
+        row[_TPDO_LAT] = t_rx - t_sync
+        row[_RPDO_SEND] = t_w - t_c
+        row[_CYCLE_S] = perf() - t_sync
+        row[_WINDOW] = 1.0 if (cyc.phase == PHASES["motion"] and table.window[kk]) else 0.0
+        row[_SYNC] = cyc.sync
+        row[_FLAGS] = monitor.flags
+        row[_AGE] = ages
+        cyc.row_pending = False
+        if found is not None and not safe:
+            echo(found.line())          # once: the cycle is complete, nothing waits on it
+        if safe:
+            safe_cycles += 1
+            safe_left -= 1
+            alive = ages <= stale_limit
+            if not alive.any() or safe_left <= 0 or (
+                    safe_cycles > 1 and _all_stopped(m.statuswords, alive)):
+                cyc.cycle += 1
+                break
+            if safe_cycles % (stale_limit + 1) == 0:
+                _send_quick_stop(hw, stop.reason or "safe stop")    # in case it was lost
+        elif enabling:
+            cyc.cycle += 1
+            continue                # the table starts once the drives are enabled
+        elif not stopping and k + 1 >= motion_start:
+            cyc.phase = PHASES["motion"]
         k += 1
-        cycle += 1
-        if not lockstep and not math.isnan(lateness) and lateness > late_limit:
-            pass  # counted in the summary
-    return 1 if stop.fault else 0
+        cyc.cycle += 1
+
+
+_TORQUE_OFF_NAMES = frozenset(s.name for s in TORQUE_OFF_STATES)
+
+
+def _all_stopped(statuswords: Any, alive: Any) -> bool:
+    """Every drive that still answers shows its torque off (cold path: safe stop only)."""
+    for sw, ok in zip(statuswords, alive):
+        if ok and cia402.decode_state(int(sw)) not in TORQUE_OFF_STATES:
+            return False
+    return True
 
 
 def _summary(cfg: "Config", opts: RunOptions, hw: Any, controller: Any, record: RunRecord,
              stop: _StopRequest, events: list[dict[str, Any]], rt: RealtimeReport,
-             problems: list[str]) -> dict[str, Any]:
+             problems: list[str], cyc: _Cycle, final_states: dict[str, str | None],
+             injectors: list[tuple[str, Any]]) -> dict[str, Any]:
     period = float(cfg["run"]["period_s"])
     n = record.n
     mask = record.col("window") == 1.0
     q_d = record.cols("q_d")
     q = record.cols("q")
     lat = record.col("lateness_s")
-    cyc = record.col("cycle_s")
+    cyc_s = record.col("cycle_s")
     late_limit = float(cfg["run"]["late_fraction"]) * period
     timing = {
         "period_s": period,
@@ -354,10 +639,27 @@ def _summary(cfg: "Config", opts: RunOptions, hw: Any, controller: Any, record: 
         "compute_us": percentiles(record.col("compute_s"), 1e6),
         "tpdo_latency_us": percentiles(record.col("tpdo_latency_s"), 1e6),
         "rpdo_send_us": percentiles(record.col("rpdo_send_s"), 1e6),
-        "cycle_us": percentiles(cyc, 1e6),
+        "cycle_us": percentiles(cyc_s, 1e6),
         "late_cycles": int(np.sum(lat > late_limit)) if not opts.lockstep else 0,
         "late_limit_us": late_limit * 1e6,
-        "overruns": int(np.sum(cyc > period)) if not opts.lockstep else 0,
+        "overruns": int(np.sum(cyc_s > period)) if not opts.lockstep else 0,
+    }
+    ages = np.nan_to_num(record.cols("age"), nan=0.0)
+    flags = np.nan_to_num(record.col("flags"), nan=0.0).astype(np.int64)
+    syncs_in_loop = max(0, int(hw.cycle) - int(cyc.sync0)) if cyc.sync0 else 0
+    safety = {
+        "stale_cycles_limit": int(cfg["can"]["stale_cycles"]),
+        "cycles_with_stale_tpdo": int(np.sum(ages.max(axis=1) > 0)) if n else 0,
+        "max_tpdo_age": float(ages.max()) if n else None,
+        "cycles_with_bad_frames": int(np.sum((flags & FLAG_BAD_FRAME) != 0)),
+        "cycles_with_tx_errors": int(np.sum((flags & FLAG_TX_ERROR) != 0)),
+        "startup_syncs": int(cyc.sync0),
+        "cycles_in_safe_stop": int(np.sum(record.col("phase") == PHASES["safe_stop"])),
+        "syncs_in_loop": syncs_in_loop,
+        "rows_lost": syncs_in_loop - n if cyc.sync0 else 0,
+        "final_drive_states": final_states,
+        "drives_disabled": bool(final_states) and all(
+            v in _TORQUE_OFF_NAMES for v in final_states.values()),
     }
     return {
         "trajectory": opts.trajectory,
@@ -365,14 +667,17 @@ def _summary(cfg: "Config", opts: RunOptions, hw: Any, controller: Any, record: 
         "dry_run": opts.dry_run,
         "stop_reason": stop.reason,
         "fault": stop.fault,
+        "safe_stop": stop.safe.as_dict() if stop.safe is not None else None,
         "tracking_errors": tracking_errors(q_d, q, mask) if mask.any() else None,
         "evaluated_cycles": int(mask.sum()),
         "fk_failures": int(np.sum(record.col("fk_ok") == 0)),
         "timing": timing,
+        "safety": safety,
         "realtime": rt.items,
         "bus_load": hw.budget.fraction,
         "bus_counters": hw.counters,
         "events": events,
+        "faults_injected": {side: jsonable_events(b.events) for side, b in injectors},
         "shutdown_problems": problems,
         "can_log": str(hw.log_path) if hw.log_path else None,
         "controller_settings": controller.describe(),
@@ -395,7 +700,11 @@ def _plots(record: RunRecord, out_dir: Path, period: float, title: str) -> None:
 
 def print_summary(summary: dict[str, Any], echo: Callable[[str], None] = print) -> None:
     te = summary.get("tracking_errors") or {}
-    echo(f"stop: {summary.get('stop_reason')}   fault: {summary.get('fault')}")
+    ss = summary.get("safe_stop")
+    if ss:
+        echo(f"stop: SAFE STOP ({ss['title']}) at cycle {ss['cycle']}: {ss['message']}")
+    else:
+        echo(f"stop: {summary.get('stop_reason')}   fault: {summary.get('fault')}")
     if te:
         echo("tracking error over the evaluated window (FK pose - desired):")
         for dof, v in te.items():
@@ -410,6 +719,13 @@ def print_summary(summary: dict[str, Any], echo: Callable[[str], None] = print) 
              f"{_fmt(tm['compute_us']['p50'])} us p99 {_fmt(tm['compute_us']['p99'])} us; "
              f"lateness p99 {_fmt(lat.get('p99'))} us max {_fmt(lat.get('max'))} us; "
              f"late {tm.get('late_cycles')} overruns {tm.get('overruns')}")
+    sf = summary.get("safety", {})
+    if sf:
+        states = sf.get("final_drive_states") or {}
+        echo(f"safety: {sf.get('cycles_with_stale_tpdo')} cycles with a stale TPDO (max age "
+             f"{_fmt(sf.get('max_tpdo_age'))}), rows lost {sf.get('rows_lost')}, drives "
+             + ("disabled" if sf.get("drives_disabled") else
+                "NOT confirmed disabled: " + ", ".join(f"{k} {v}" for k, v in states.items())))
     echo(f"bus load: {summary.get('bus_load', 0) * 100:.1f} % of the period")
 
 

@@ -22,6 +22,12 @@ platform at home, exactly as tests/test_bus_rig.py, for ``--cycles`` SYNC cycles
   that part inside ``tools/vcan-vm`` (a qemu guest; Python there is ~16x slower, so this figure only
   shows that the real kernel path works).
 
+The process is pinned to ``run.realtime.cpu_affinity`` as the runtime pins itself (``--no-pin``: not
+pinned): with the GIL only one thread runs at a time anyway, and on one CPU a wake-up of the other
+side needs no cross-CPU interrupt, which is expensive on this virtualised 2-core machine (measured:
+pinned 2170 vs unpinned 1330 cycles/s back to back). The figures vary 2x with the load others put
+on the machine; look at ``runs_cycles_per_s``.
+
 Every frame is recorded to the CAN log as in every run (``can.log_flush_s: 0``: appended in the hot
 path, written at close; the write time is reported as ``log_write_s``, outside the timed loop).
 """
@@ -168,8 +174,16 @@ def main() -> int:
     ap.add_argument("--vcan-cycles", type=int, default=600)
     ap.add_argument("--vm", action="store_true",
                     help="without AF_CAN here, run the vcan0 part inside tools/vcan-vm")
+    ap.add_argument("--no-pin", action="store_true",
+                    help="do not pin the process to run.realtime.cpu_affinity")
     ap.add_argument("--only-vcan", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
+    affinity = None
+    if not args.no_pin and hasattr(os, "sched_setaffinity"):
+        want = set(load_config()["run"]["realtime"]["cpu_affinity"]) & os.sched_getaffinity(0)
+        if want:
+            os.sched_setaffinity(0, want)
+            affinity = sorted(want)
 
     if args.only_vcan:
         problem = vcan_problem()
@@ -209,6 +223,7 @@ def main() -> int:
         "python": platform.python_version(),
         "switch_interval_s": sys.getswitchinterval(),
         "cpus": os.cpu_count(),
+        "cpu_affinity": affinity,
     }
     problem = vcan_problem()
     if problem is None:

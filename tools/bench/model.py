@@ -59,13 +59,19 @@ def per_call_us(fn, n: int, repeats: int) -> float:
 
 def plant_speed(cfg, model, seconds: float, repeats: int, **kw) -> dict:
     """Platform + six cylinders at the control period, driven through their motor torques by a
-    leg-space PD that tracks the paper-like motion around the static loads (the legs stick and
-    slip). Only the plant's calls are timed: advance + leg_lengths + leg_velocities per period."""
+    leg-space PD that tracks the paper-like motion around the static loads, with the nominal
+    friction compensated on the desired leg velocity (the legs slide, and stick at reversals).
+    Only the plant's calls are timed: advance + leg_lengths + leg_velocities per period."""
     period = cfg["run"]["period_s"]
     n = int(round(seconds / period))
     t = np.arange(n) * period
-    yref = leg_lengths(model, trajectory(t)[0])
+    qs, qds = trajectory(t)
+    yref = leg_lengths(model, qs)
+    ydref = np.einsum("nij,nj->ni", jacobian(model, qs), qds)
     g1 = joint_space_terms(model, np.zeros(6), np.zeros(6)).G1
+    f = cfg["cylinder"]["friction"]
+    ff = (g1 + np.sign(ydref) * (f["coulomb_offset_n"] + f["coulomb_load_slope"] * np.abs(g1))
+          + f["viscous_ns_per_m"] * ydref)
     fpt = 2 * np.pi / cfg["cylinder"]["screw_lead_m"]
     kp, kd = 2.0e4, 2.0e3
     plant = PlatformPlant(cfg, **kw)
@@ -76,7 +82,7 @@ def plant_speed(cfg, model, seconds: float, repeats: int, **kw) -> dict:
         y, yd = plant.leg_lengths(), plant.leg_velocities()
         wall = cpu = 0.0
         for k in range(n):
-            torque = (g1 + kp * (yref[k] - y) - kd * yd) / fpt
+            torque = (ff[k] + kp * (yref[k] - y) + kd * (ydref[k] - yd)) / fpt
             w0, c0 = time.perf_counter(), time.process_time()
             plant.advance(torque, period)
             y = plant.leg_lengths()
@@ -91,6 +97,7 @@ def plant_speed(cfg, model, seconds: float, repeats: int, **kw) -> dict:
             "realtime_factor_cpu": sim / max(statistics.median(cpus), 1e-9),
             "us_per_period": statistics.median(walls) / n * 1e6,
             "stuck_leg_fraction": stuck / (6 * n * repeats),
+            "all_stuck_interval_fraction": plant.stuck_intervals / (n * repeats),
             "substeps_per_period": math.ceil(period / plant.max_substep * (1 - 1e-12)),
             "integrator": plant.integrator}
 
@@ -197,6 +204,7 @@ def main(argv: list[str] | None = None) -> int:
     res["plant_realtime_factor_cpu"] = p["realtime_factor_cpu"]
     res["plant_us_per_period"] = p["us_per_period"]
     res["plant_stuck_leg_fraction"] = p["stuck_leg_fraction"]
+    res["plant_all_stuck_interval_fraction"] = p["all_stuck_interval_fraction"]
     res["plant_substeps_per_period"] = p["substeps_per_period"]
     res["plant_integrator"] = p["integrator"]
     res["period_s"] = cfg["run"]["period_s"]
