@@ -99,7 +99,7 @@ def _run_opts(args: argparse.Namespace, lockstep_default: bool):  # -> RunOption
                       faults=getattr(args, "faults", None))
 
 
-def _sim_faults(cfg, args: argparse.Namespace, opts):  # -> (bus_wrap, rig_hook) or (None, None)
+def _sim_faults(cfg, args: argparse.Namespace, opts):  # -> (bus_wrap, rig_hook, wrappers)
     """--faults (or the faults: section) on the master or the rig side of the virtual bus; the
     wrappers' emcy/kill_rig hooks act on the in-process rig (runtime.safety.rig_fault_hook)."""
     from stewart_hil.inject import as_plan, plan_from_config, wrap
@@ -108,9 +108,9 @@ def _sim_faults(cfg, args: argparse.Namespace, opts):  # -> (bus_wrap, rig_hook)
     plan = as_plan(args.faults, source="--faults") if args.faults is not None \
         else plan_from_config(cfg)
     if not plan:
-        return None, None
+        return None, None, []
     side = args.faults_side
-    wrappers = []
+    wrappers: list = []
 
     def bus_wrap(bus, which):
         if which != side:
@@ -124,7 +124,7 @@ def _sim_faults(cfg, args: argparse.Namespace, opts):  # -> (bus_wrap, rig_hook)
         for w in wrappers:
             w.add_hook(rig_fault_hook(rig))
 
-    return bus_wrap, rig_hook
+    return bus_wrap, rig_hook, wrappers
 
 
 def _check_eds(cfg) -> None:
@@ -170,8 +170,12 @@ def cmd_sim(args: argparse.Namespace) -> int:
     # the rig's SYNC watchdog matches the run: wall-clock drive.lockstep_timeout_s in lockstep
     cfg = cfg.with_overrides([f"run.lockstep={'true' if opts.lockstep else 'false'}"])
     _check_eds(cfg)
-    bus_wrap, rig_hook = _sim_faults(cfg, args, opts)
-    result = simulate(cfg, opts, bus_wrap=bus_wrap, rig_hook=rig_hook)
+    bus_wrap, rig_hook, wrappers = _sim_faults(cfg, args, opts)
+    try:
+        result = simulate(cfg, opts, bus_wrap=bus_wrap, rig_hook=rig_hook)
+    finally:
+        for w in wrappers:
+            w.shutdown()
     print_summary(result.summary)
     print(f"run directory: {result.out_dir}")
     return result.exit_code

@@ -20,8 +20,8 @@ from test_control_harness import (
 
 from stewart_hil.config import load_config
 from stewart_hil.control import STATUS_FAULT, make_controller
-from stewart_hil.model import Model, inverse_kinematics
-from stewart_hil.trajectory import Sequence, hold, load_trajectory, move, tabulate
+from stewart_hil.model import Model, joint_space_terms
+from stewart_hil.trajectory import hold, load_trajectory, tabulate
 from stewart_hil.units import Scaling
 
 
@@ -30,12 +30,17 @@ def cfg():
     return load_config()
 
 
-def short(cfg, name: str, periods: int = 1, seconds: float | None = None):
+def short(cfg, name: str, periods: int = 1, ramp_in_s: float = 1.0):
+    """A paper motion shortened for tests: ``periods`` periods after a ``ramp_in_s`` ramp."""
     m = load_trajectory(name, cfg)
     m.periods = periods
+    m.ramp_in_s = ramp_in_s
     m.__post_init__()
-    tab = tabulate(m, Model.from_config(cfg), cfg["run"]["period_s"])
-    return tab
+    return tabulate(m, Model.from_config(cfg), cfg["run"]["period_s"])
+
+
+def until_window_end(table) -> int:
+    return int(np.flatnonzero(table.window)[-1]) + 1
 
 
 def nominal_plant(cfg, period: float) -> NumpyPlant:
@@ -43,50 +48,75 @@ def nominal_plant(cfg, period: float) -> NumpyPlant:
                       scaling=Scaling.from_config(cfg))
 
 
-def z_norm(r, table, ctrl_filter_v: np.ndarray | None = None) -> np.ndarray:
-    """||z|| = ||[e, e_dot]|| per cycle from the plant's true legs (m, m/s)."""
-    e = r.y - r.y_d
-    ed = np.gradient(r.y, table.period, axis=0) - table.y_d_dot[: len(r.y)]
-    return np.sqrt(np.sum(e * e, axis=1) + np.sum(ed * ed, axis=1))
-
-
-def test_practical_stability_ball_is_entered_from_outside_and_kept(cfg):
-    """Nominal rig (true parameters = nominal, no friction spread, no low-speed bump). The
-    platform starts 35 mm below home while the desired motion holds home: ||z|| starts outside
-    the ball R_z = sqrt(eps_1 / (4 eta_1)) of eq. (36); it must enter it, stay inside, and the
-    error must settle far inside (the boundary-layer stiffness is much larger than Kp)."""
-    ctrl = make_controller("RJTSC", cfg)
+def test_practical_stability_v1_decreases_outside_the_ball_and_z_ends_inside(cfg):
+    """Theorem 1 / eq. (36) on the nominal rig (true parameters = nominal, friction = the
+    nominal law, so phi is small) with the paper's own friction sign (measured velocity) and
+    rho_1 = rho0 (no rho_e, so the robust term never reaches the force limit: saturation lies
+    outside the theorem). The platform starts 35 mm below home, the desired motion holds home:
+    ||z|| = ||[e, e_dot]|| starts outside the ball R_z = sqrt(eps_1 / (4 eta_1)). Along the
+    sampled run the Lyapunov function V1 of eq. (28) (the true friction held constant, as the theorem
+    assumes) never increases while ||z|| > R_z, and z ends inside the ball and stays there."""
+    c = load_config(sets=["control.friction.velocity=measured",
+                          "control.rjtsc.rho_e_n_per_m=0.0"])
+    ctrl = make_controller("RJTSC", c)
     rz, eta = ctrl.practical_stability_radius()
     assert eta == pytest.approx(100.0) and rz == pytest.approx(math.sqrt(2.0 / 400.0))
-    table = tabulate(hold(np.zeros(6), 2.0), Model.from_config(cfg), cfg["run"]["period_s"])
-    plant = nominal_plant(cfg, table.period)
-    q0 = np.array([0.0, 0.0, -0.035, 0.0, 0.0, 0.0])
-    r = run_closed_loop(ctrl, table, plant, q0=q0)
-    z = z_norm(r, table)
-    assert z[0] > rz                                   # starts outside the ball
-    inside = np.flatnonzero(z < rz)
-    assert inside.size, "never entered the ball"
-    first = inside[0]
-    assert first * table.period < 0.5
-    assert np.all(z[first:] < rz), f"left the ball again: max {z[first:].max():.4f} > {rz:.4f}"
-    assert np.max(np.abs(r.y - r.y_d)[-300:]) < 1e-4  # settles within 0.1 mm
-    assert not np.any(r.status.astype(int) & STATUS_FAULT)
+    table = tabulate(hold(np.zeros(6), 1.0), Model.from_config(c), c["run"]["period_s"])
+    # constant true friction (the theorem's theta is constant): the nominal law at the static
+    # load, which is also the fair start, so the estimation errors start at zero
+    fc0 = float(ctrl.ctx.initial_fc_n[0])
+    plant = NumpyPlant(rig_model(c, nominal=True), PlantFriction(fc0, 0.0, 142.8),
+                       table.period, scaling=Scaling.from_config(c))
+    plant.reset(np.array([0.0, 0.0, -0.035, 0.0, 0.0, 0.0]))
+    ctrl.reset(table, y0=plant.measure())
+    S1, K = ctrl.s1, ctrl.kp + ctrl.s1 * ctrl.kv
+    g1 = ctrl.ctx.gamma1 / c["control"]["units"]["adaptation_length_m"]    # SI
+    g2 = ctrl.ctx.gamma2 / c["control"]["units"]["adaptation_length_m"]
+    V, Z, U = [], [], []
+    for k in range(len(table)):
+        u = ctrl.update(k, plant.measure())
+        e = plant.y - table.y_d[k]
+        ed = plant.yd - table.y_d_dot[k]
+        sv = ed + S1 * e
+        M1 = joint_space_terms(plant.m, plant.q, np.zeros(6)).M1
+        fct, fvt = ctrl.est.fc - plant.fc, ctrl.est.fv - plant.fv
+        V.append(0.5 * sv @ M1 @ sv + 0.5 * e @ (K * e) + 0.5 * fct @ (fct / g1)
+                 + 0.5 * fvt @ (fvt / g2))
+        Z.append(math.sqrt(e @ e + ed @ ed))
+        U.append(float(np.max(np.abs(u))))
+        plant.advance(u)
+    V, Z = np.array(V), np.array(Z)
+    assert Z[0] > rz                                        # starts outside
+    assert max(U) < ctrl.u_max                              # never saturated
+    # eq. (36): dV1/dt <= eps_1/4 - eta_1 ||z||^2 < -(3/4) eps_1 for ||z|| > 2 R_z: strictly
+    # decreasing there, also in the sampled loop (nearer the ball, the one-period delay and
+    # the discrete adaptation steps are of the order of the continuous-time margin)
+    outside = np.flatnonzero(Z[:-1] > 2.0 * rz)
+    assert outside.size > 10
+    dV = np.diff(V)[outside]
+    assert np.all(dV < 0.0), f"V1 grew outside the ball: {dV.max():.3g}"
+    last_out = int(np.flatnonzero(Z > rz)[-1])
+    assert last_out * table.period < 0.6                    # inside, for the last 0.4 s at least
+    assert Z[-1] < 0.01 * rz
 
 
-@pytest.mark.parametrize("name", ["RJTSC", "RJSC"])
-def test_practical_stability_while_tracking_on_the_nominal_rig(cfg, name):
-    """Tracking the paper's roll motion (one period) on the nominal rig: ||z|| stays in the
-    ball throughout and the leg error in the evaluated window is below 0.5 mm."""
+@pytest.mark.parametrize("name,leg_bound", [("RJTSC", 3e-4), ("RJSC", 1.5e-3)])
+def test_practical_stability_while_tracking_on_the_nominal_rig(cfg, name, leg_bound):
+    """Tracking roll (one period) on the nominal rig with the default settings: ||z|| stays in
+    the ball of eq. (36) throughout, and the leg errors stay small (RJSC carries gravity in its
+    robust term, hence its larger bound)."""
     table = short(cfg, "roll")
     ctrl = make_controller(name, cfg)
     rz, _ = ctrl.practical_stability_radius()
-    r = run_closed_loop(ctrl, table, nominal_plant(cfg, table.period))
-    z = z_norm(r, table)
+    r = run_closed_loop(ctrl, table, nominal_plant(cfg, table.period), n=until_window_end(table))
+    e = r.y - r.y_d
+    ed = np.gradient(r.y, table.period, axis=0) - table.y_d_dot[: len(r.y)]
+    z = np.sqrt(np.sum(e * e, axis=1) + np.sum(ed * ed, axis=1))
     assert np.all(z < rz)
-    assert np.max(np.abs(r.y - r.y_d)[r.window]) < 5e-4
+    assert np.max(np.abs(e)[r.window]) < leg_bound
 
 
-def _payload_run(cfg, extra_kg: float, load_estimate: str, seconds: float = 3.5):
+def _payload_run(cfg, extra_kg: float, load_estimate: str, seconds: float = 3.0):
     c = load_config(sets=[f"control.rjtsc.load_estimate={load_estimate}"])
     table = short(c, "roll")
     n = int(seconds / table.period)
@@ -116,9 +146,10 @@ def test_applied_force_load_estimate_sees_a_payload_and_eq19_does_not(cfg):
 
 
 def test_adaptation_adapts_in_the_chosen_units_and_is_inert_in_si(cfg):
-    """The conservative estimator (RJSC) on a rig whose Coulomb friction is 20 % above nominal:
-    with s in mm/s (the default) the estimates rise by several newtons within 3 s; with s in
-    m/s (SI, adaptation_length_m = 1) the same Gamma_1 = 0.5 moves them by a few hundredths."""
+    """The conservative estimator (PIDJSC: its integrator takes gravity, so the remaining error
+    is the friction's) on a rig whose friction is 20 % above nominal: with s in mm/s (the
+    default) the Coulomb estimates rise by newtons within 3 s; with s in m/s (SI,
+    adaptation_length_m = 1) the same Gamma_1 = 0.5 moves them by thousandths of a newton."""
     rises = {}
     for unit in (0.001, 1.0):
         c = load_config(sets=[f"control.units.adaptation_length_m={unit}"])
@@ -127,11 +158,12 @@ def test_adaptation_adapts_in_the_chosen_units_and_is_inert_in_si(cfg):
         fr.spread = np.full(6, 1.2)
         plant = NumpyPlant(rig_model(c, nominal=True), fr, table.period,
                            scaling=Scaling.from_config(c))
-        ctrl = make_controller("RJSC", c)
+        ctrl = make_controller("PIDJSC", c)
         r = run_closed_loop(ctrl, table, plant, n=int(3.0 / table.period))
         rises[unit] = float(np.mean(r.fc[-1] - r.fc[0]))
-    assert rises[0.001] > 3.0, rises
-    assert abs(rises[1.0]) < 0.05, rises
+    assert rises[0.001] > 1.0, rises
+    assert abs(rises[1.0]) < 0.01, rises
+    assert rises[1.0] > 0.0, rises
 
 
 @pytest.mark.parametrize("name,bound_deg", [("RJTSC", 0.1), ("RJSC", 0.3), ("PIDJSC", 0.3)])
@@ -142,7 +174,7 @@ def test_each_law_tracks_roll_on_the_perturbed_harness(cfg, name, bound_deg):
     table = short(cfg, "roll")
     plant = NumpyPlant(rig_model(cfg), rig_friction(cfg), table.period,
                        scaling=Scaling.from_config(cfg))
-    r = run_closed_loop(make_controller(name, cfg), table, plant)
+    r = run_closed_loop(make_controller(name, cfg), table, plant, n=until_window_end(table))
     err = math.degrees(r.max_abs(3))
     assert err < bound_deg, err
     assert not np.any(r.status.astype(int) & STATUS_FAULT)

@@ -62,6 +62,8 @@ class NumpyPlant:
         self.ydd = np.zeros(6)
         self.queue = [np.zeros(6) for _ in range(self.delay)]
         self.t = 0.0
+        self.fc = np.full(6, self.fr.offset)
+        self.fv = np.full(6, self.fr.viscous)
 
     def measure(self) -> F64:
         if self.scaling is None or not self.quantise:
@@ -118,6 +120,7 @@ class NumpyPlant:
         fr = self.fr
         fc = (fr.offset + fr.slope * load) * fr.spread
         fv = fr.viscous * fr.spread
+        self.fc, self.fv = fc, fv          # this period's true friction levels (for tests)
         h = self.T / self.n
         y, v = self.y.copy(), self.yd.copy()
         for _ in range(self.n):

@@ -68,9 +68,9 @@ class RawMaster:
                 return msg
             self.other.append(msg)
 
-    def sdo(self, node: int, frame: bytes) -> bytes:
+    def sdo(self, node: int, frame: bytes, timeout: float = 2.0) -> bytes:
         self.send(0x600 + node, frame)
-        return bytes(self.wait_for(lambda m: m.arbitration_id == 0x580 + node).data)
+        return bytes(self.wait_for(lambda m: m.arbitration_id == 0x580 + node, timeout).data)
 
     def write(self, node: int, index: int, sub: int, value: int, size: int) -> None:
         data = int(value).to_bytes(size, "little", signed=value < 0).ljust(4, b"\0")
@@ -79,8 +79,8 @@ class RawMaster:
             raise SdoError(struct.unpack_from("<I", resp, 4)[0])
         assert resp[0] == 0x60
 
-    def read(self, node: int, index: int, sub: int = 0) -> int:
-        resp = self.sdo(node, struct.pack("<BHB", 0x40, index, sub) + bytes(4))
+    def read(self, node: int, index: int, sub: int = 0, timeout: float = 2.0) -> int:
+        resp = self.sdo(node, struct.pack("<BHB", 0x40, index, sub) + bytes(4), timeout)
         if resp[0] == 0x80:
             raise SdoError(struct.unpack_from("<I", resp, 4)[0])
         return struct.unpack_from("<I", resp, 4)[0]
@@ -201,7 +201,7 @@ def test_single_cylinder_rig_runs_one_node(cfg, buses) -> None:
         assert got[rig.node_ids[0]][1] == 300
         assert plant.last_torque[0] > 0
         with pytest.raises(TimeoutError):                       # node 2 does not exist
-            master.read(2, 0x1000)
+            master.read(2, 0x1000, timeout=0.3)
 
 
 def test_malformed_and_unknown_frames_are_counted(cfg, buses) -> None:

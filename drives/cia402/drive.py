@@ -187,6 +187,7 @@ class Drive:
         self._hb_next = _INF
         self._hb_master_last: float | None = None
         self.next_deadline = _INF
+        self._sdo.reset()
         self._apply_comm()
 
     def _reset_motion(self) -> None:
@@ -232,6 +233,7 @@ class Drive:
             if 0x1000 <= key[0] <= 0x1FFF:
                 self.values[key] = e.default
         self._hb_master_last = None
+        self._sdo.reset()
         self._apply_comm()
         self.nmt = cia402.HB_BOOTUP
         self.boot(now)
@@ -763,6 +765,10 @@ class Drive:
         if group in (0x1400, 0x1800):
             if sub == 1:
                 pdo.check_cob(value)
+                cob = value & 0x7FF
+                if not value & cia402.PDO_COB_INVALID and cob in (
+                        self.sync_cob, self._emcy_raw & 0x7FF, cia402.COB_SDO_TX + self.node_id):
+                    raise SdoAbort(cia402.SDO_VALUE_RANGE, f"COB-ID 0x{cob:03X} is in use")
             elif sub == 2:
                 pdo.check_trans(value)
         else:

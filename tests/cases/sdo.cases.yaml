@@ -182,6 +182,12 @@ scenarios:
         sdo_write: {obj: 0x1800, sub: 1, value: 0x00000185}
         sdo_read: {obj: 0x1800, sub: 1, value: 0x00000185}
         expect: {}
+      - desc: an RPDO on the SYNC COB-ID 0x080 would collide - 0x06090030
+        sdo_write: {obj: 0x1401, sub: 1, value: 0x00000080, abort: 0x06090030}
+        expect: {}
+      - desc: nor on the drive's own EMCY COB-ID - 0x06090030
+        sdo_write: {obj: 0x1401, sub: 1, value: 0x00000085, abort: 0x06090030}
+        expect: {}
       - desc: an RPDO cannot map a read-only object (statusword) - 0x06040041
         sdo_write: {obj: 0x1601, sub: 1, value: 0x60410010, abort: 0x06040041}
         expect: {}
