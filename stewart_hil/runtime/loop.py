@@ -592,9 +592,14 @@ def _cycle_loop(cfg: "Config", opts: RunOptions, hw: Any, controller: Any, model
         if safe:
             safe_cycles += 1
             safe_left -= 1
+            # done when every drive shows its torque off; a drive that does not answer any more
+            # gets the whole quick-stop time (it brakes on its own while SYNC goes on); when none
+            # answers, SYNC stops at once and the drives' own watchdogs take over
             alive = ages <= stale_limit
-            if not alive.any() or safe_left <= 0 or (
-                    safe_cycles > 1 and _all_stopped(m.statuswords, alive)):
+            n_alive = int(alive.sum())
+            if n_alive == 0 or safe_left <= 0 or (
+                    safe_cycles > 1 and n_alive == len(alive)
+                    and _all_stopped(m.statuswords, alive)):
                 cyc.cycle += 1
                 break
             if safe_cycles % (stale_limit + 1) == 0:
