@@ -13,6 +13,12 @@ can:
   master_node_id: 127          # the master's node id: it produces heartbeat 0x700 + this id
   stale_cycles: 3              # a leg whose sync TPDOs are older than this many cycles is "stale"
   log_flush_s: 0.5             # the CAN log is written by a background thread this often (0: at close)
+  # Commissioning at the start of a run: write (the PDO maps, heartbeat, 0x60C2 and mode are written
+  # into every drive; the virtual rig's default) or verify (they are read back and any difference
+  # refuses the start: `stewart-hil drives configure --store` once, then every run verifies; the
+  # hardware profiles). docs/hardware.md.
+  commissioning: write
+  store_timeout_s: 5.0         # `drives configure --store`: the drive's answer to 0x1010 'save' (flash)
   # Checked at commissioning against 0x1000 and 0x1018 (0 = not checked). The defaults are the
   # emulator's (config/eds/stewart_hil_emulator.eds): device type = CiA 402 servo drive.
   identity:

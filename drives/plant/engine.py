@@ -113,7 +113,7 @@ class TendonPlant:
         # Per-leg work arrays of the substep loop.
         k = self.n
         z = np.zeros
-        self._u = z(k)           # motor forces held over the interval
+        self._u = self.data.ctrl  # motor forces held over the interval (MuJoCo's own ctrl)
         self._uf = z(k)          # u_f of the last substep
         self._fl = z(k)          # F_L used in the last substep
         self._v = z(k)           # leg velocities (friction off)
@@ -148,6 +148,7 @@ class TendonPlant:
         self._noise_factor = np.ones(self.n)
         self._noise_next = 0.0
         self._fbuf = z(self.n)
+        self._tbuf = z(self.n)
         self._t = 0.0
 
     # --- state -------------------------------------------------------------------------------
@@ -223,12 +224,11 @@ class TendonPlant:
         if h != self._h:
             m.opt.timestep = h
             self._h = h
-        force = np.minimum(np.maximum(force, -self.law.peak_force, out=self._fbuf),
-                           self.law.peak_force, out=self._fbuf)
-        if not math.isfinite(force.dot(force)):   # (np.clip and reductions cost microseconds)
+        fb = self._fbuf
+        np.minimum(np.maximum(force, -self.law.peak_force, out=fb), self.law.peak_force, out=fb)
+        if not math.isfinite(fb.dot(fb)):   # (np.clip and reductions cost microseconds)
             raise ValueError("non-finite force")
-        self._u[:] = force
-        d.ctrl[:] = force
+        self._u[:] = fb                     # = d.ctrl
         if self.friction:
             if h != self._Kh:
                 self._set_K(h)
@@ -357,7 +357,7 @@ class TendonPlant:
 
     def _advance_torque(self, torque: ArrayLike, dt: float) -> None:
         t = np.asarray(torque, dtype=float).reshape(self.n)
-        self._advance(t * self.law.force_per_torque, dt)
+        self._advance(np.multiply(t, self.law.force_per_torque, out=self._tbuf), dt)
 
     # --- read-outs ---------------------------------------------------------------------------
     def leg_lengths(self) -> F64:

@@ -30,6 +30,7 @@ import canopen
 from canopen.sdo.exceptions import SdoAbortedError, SdoCommunicationError
 
 from stewart_hil import cia402
+from stewart_hil.bus.expected import Difference, DriveConfigMismatch, expected_objects
 from stewart_hil.bus.pdo import PdoLayout, PdoSpec
 from stewart_hil.errors import CommsError, CommsTimeout
 
@@ -173,12 +174,21 @@ class Commissioner:
     def read(self, n: int, index: int, sub: int, fmt: str, what: str,
              timeout: float | None = None) -> int:
         size, signed = _FMT[fmt]
+        data = self.read_bytes(n, index, sub, what, timeout)
+        if len(data) < size:
+            raise CommsError(f"node {n}: {what} (0x{index:04X}:{sub:02X}) answered {len(data)} "
+                             f"bytes, expected {size}")
+        return int.from_bytes(data[:size], "little", signed=signed)
+
+    def read_bytes(self, n: int, index: int, sub: int, what: str,
+                   timeout: float | None = None) -> bytes:
+        """The raw bytes of one upload (expedited or segmented, e.g. 0x1008 device name)."""
         sdo = self.nodes[n].sdo
         t = self.sdo_timeout if timeout is None else timeout
         sdo.RESPONSE_TIMEOUT = t
         self._expect[n] = (index, sub)
         try:
-            data = sdo.upload(index, sub)
+            return bytes(sdo.upload(index, sub))
         except SdoAbortedError as exc:
             raise CommsError(f"node {n}: reading {what} (0x{index:04X}:{sub:02X}) refused: SDO "
                              f"abort 0x{exc.code:08X} ({cia402.sdo_abort_name(exc.code)})"
@@ -190,22 +200,20 @@ class Commissioner:
                              f"failed: {exc}") from exc
         finally:
             self._expect[n] = None
-        if len(data) < size:
-            raise CommsError(f"node {n}: {what} (0x{index:04X}:{sub:02X}) answered {len(data)} "
-                             f"bytes, expected {size}")
-        return int.from_bytes(data[:size], "little", signed=signed)
 
-    def write(self, n: int, index: int, sub: int, fmt: str, value: int, what: str) -> None:
+    def write(self, n: int, index: int, sub: int, fmt: str, value: int, what: str,
+              timeout: float | None = None) -> None:
         size, signed = _FMT[fmt]
         sdo = self.nodes[n].sdo
-        sdo.RESPONSE_TIMEOUT = self.sdo_timeout
+        t = self.sdo_timeout if timeout is None else timeout
+        sdo.RESPONSE_TIMEOUT = t
         self._expect[n] = (index, sub)
         try:
             sdo.download(index, sub, int(value).to_bytes(size, "little", signed=signed))
         except SdoAbortedError as exc:
             raise CommsError(self.abort_line(n, index, sub, what, value, exc.code)) from exc
         except SdoCommunicationError as exc:
-            raise self._comm_error(n, "write", index, sub, what, self.sdo_timeout, exc) from exc
+            raise self._comm_error(n, "write", index, sub, what, t, exc) from exc
         except can.CanError as exc:
             raise CommsError(f"node {n}: writing {what} (0x{index:04X}:{sub:02X}): CAN send "
                              f"failed: {exc}") from exc
@@ -413,26 +421,78 @@ class Commissioner:
 
     # -- whole sequences ------------------------------------------------------------------------
 
-    def configure_all(self) -> None:
-        """Everything up to NMT operational (the drives' power stages stay off)."""
+    def write_config(self, n: int) -> list[str]:
+        """Write everything the configuration sets into node ``n`` (NMT pre-operational, identity
+        checked): unused PDOs off, the PDO maps, heartbeat, 0x60C2, mode 10 (confirmed on 0x6061).
+        Returns the steps done, for the report."""
+        steps = []
+        self.disable_other_pdos(n)
+        for spec in self.layout.rpdos + self.layout.tpdos:
+            self.configure_pdo(n, spec)
+        steps.append("PDOs " + " ".join(
+            f"{s.direction.upper()}{s.number}" for s in self.layout.rpdos + self.layout.tpdos))
+        self.configure_heartbeat(n)
+        d = self.cfg["drive"]
+        steps.append(f"heartbeat {d['heartbeat_producer_ms']} ms, consumer "
+                     f"{d['heartbeat_consumer_ms']} ms of master {self.master_id}")
+        self.set_interpolation_period(n)
+        steps.append(f"0x60C2 {self.cfg['run']['period_s'] * 1e3:g} ms")
+        self.set_mode(n)
+        steps.append("mode 10 (CST)")
+        return steps
+
+    def differences(self, n: int) -> list[Difference]:
+        """Read back every object the configuration sets in node ``n`` (expected.py) and return
+        the differences. A node that stops answering raises CommsTimeout; an object the drive
+        refuses to read is a difference (unless optional and absent)."""
+        out: list[Difference] = []
+        for e in expected_objects(self.cfg, self.layout, n):
+            try:
+                value = self.read(n, e.index, e.sub, e.fmt, e.what)
+            except CommsTimeout:
+                raise
+            except CommsError as exc:
+                code = getattr(exc.__cause__, "code", None)
+                if e.optional and code in (cia402.SDO_NO_OBJECT, cia402.SDO_NO_SUBINDEX):
+                    continue
+                problem = (f"SDO abort 0x{code:08X}, {cia402.sdo_abort_name(code)}"
+                           if code is not None else str(exc).partition(": ")[2] or str(exc))
+                out.append(Difference(n, e, None, problem))
+                continue
+            if not e.matches(value):
+                out.append(Difference(n, e, value))
+        return out
+
+    def _prepare_nodes(self) -> None:
         self.wait_up()
         for n in self.layout.node_ids:
-            rep = self.reports[n]
             self.check_identity(n)
             self.nmt(n, cia402.NMT_PRE_OPERATIONAL)
-            self.disable_other_pdos(n)
-            for spec in self.layout.rpdos + self.layout.tpdos:
-                self.configure_pdo(n, spec)
-            rep.steps.append("PDOs " + " ".join(
-                f"{s.direction.upper()}{s.number}" for s in self.layout.rpdos + self.layout.tpdos))
-            self.configure_heartbeat(n)
-            d = self.cfg["drive"]
-            rep.steps.append(f"heartbeat {d['heartbeat_producer_ms']} ms, consumer "
-                             f"{d['heartbeat_consumer_ms']} ms of master {self.master_id}")
-            self.set_interpolation_period(n)
-            rep.steps.append(f"0x60C2 {self.cfg['run']['period_s'] * 1e3:g} ms")
-            self.set_mode(n)
-            rep.steps.append("mode 10 (CST)")
+
+    def configure_all(self) -> None:
+        """Everything up to NMT operational (the drives' power stages stay off)."""
+        self._prepare_nodes()
+        for n in self.layout.node_ids:
+            self.reports[n].steps += self.write_config(n)
+        self.start_all()
+
+    def verify_all(self) -> None:
+        """``can.commissioning: verify``: the same nodes and identities, but every object is
+        read back instead of written; any difference refuses (:class:`DriveConfigMismatch`,
+        one line: the first difference and a count). Leaves the nodes pre-operational."""
+        self._prepare_nodes()
+        diffs: list[Difference] = []
+        for n in self.layout.node_ids:
+            found = self.differences(n)
+            diffs += found
+            self.reports[n].steps.append(
+                f"{len(expected_objects(self.cfg, self.layout, n))} objects verified"
+                if not found else f"{len(found)} difference(s)")
+        if diffs:
+            raise DriveConfigMismatch(diffs)
+
+    def start_all(self) -> None:
+        """NMT operational, each node confirmed by its heartbeat."""
         for n in self.layout.node_ids:
             before = self.nmt(n, cia402.NMT_START)
             self.confirm_nmt(n, cia402.HB_OPERATIONAL, before)

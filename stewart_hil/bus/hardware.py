@@ -213,10 +213,17 @@ class DriveInterface:
             self._install_handlers()
             self.link.start_reader()
             self.commissioner = Commissioner(self.link, self.cfg, self.layout, self.monitor)
-            # the drives' heartbeat consumers (0x1016) watch the master from commissioning on
-            self.link.start_heartbeat(int(c["master_node_id"]),
-                                      self.cfg["drive"]["master_heartbeat_ms"] * 1e-3)
-            self.commissioner.configure_all()
+            hb = (int(c["master_node_id"]), self.cfg["drive"]["master_heartbeat_ms"] * 1e-3)
+            if c["commissioning"] == "verify":
+                # read back, write nothing; the master's heartbeat only once the drives hold
+                # the configuration, so a refused start leaves no armed consumer (0x1016) behind
+                self.commissioner.verify_all()      # DriveConfigMismatch: one line, exit 2
+                self.link.start_heartbeat(*hb)
+                self.commissioner.start_all()
+            else:
+                # the drives' heartbeat consumers (0x1016) watch the master from commissioning on
+                self.link.start_heartbeat(*hb)
+                self.commissioner.configure_all()
             for i, n in enumerate(self.node_ids):
                 self._sdo_sw[i] = self.commissioner.statusword(n)
                 self._echo(self.commissioner.reports[n].line())

@@ -53,6 +53,12 @@ RULES: dict[str, Rule] = {
     "rig.friction.noise_fraction": Rule(ge=0.0, le=1.0),
     "rig.friction.noise_time_s": POS,
     "rig.friction.*": NONNEG,
+    "rig.engine.friction_impedance": Rule(gt=0.0, le=0.9999),   # MuJoCo's maximum impedance
+    "rig.engine.stop_impedance": Rule(gt=0.0, le=0.9999),
+    "rig.engine.timeconst_substeps": Rule(ge=2.0, le=1000.0),   # MuJoCo needs >= 2 steps
+    "rig.engine.stop_dampratio": Rule(gt=0.0, le=10.0),
+    "rig.engine.solver_tolerance": Rule(gt=0.0, le=1e-3),
+    "rig.engine.stuck_velocity_mps": Rule(ge=0.0, le=1e-3),
     "rig.velocity_noise_mps": NONNEG,
     "rig.max_substep_s": Rule(gt=0.0, le=0.01),
     "rig.integrator": Rule(choices=("implicitfast", "RK4", "Euler", "implicit")),
@@ -131,6 +137,8 @@ RULES: dict[str, Rule] = {
     "can.stale_cycles": Rule(ge=1, le=10**6),
     "can.log_flush_s": Rule(ge=0.0, le=60.0),
     "can.identity.*": Rule(ge=0, le=0xFFFFFFFF),
+    # can, deployment to real drives (stewart_hil/bus/tools.py, docs/hardware.md)
+    "can.commissioning": Rule(choices=("write", "verify")),
     # control (config/control.yaml; docs/control.md)
     "control.units.*": Rule(gt=0.0, le=1.0),
     "control.velocity_filter.kind": Rule(choices=("alpha_beta", "difference")),

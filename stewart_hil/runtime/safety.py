@@ -335,7 +335,7 @@ def rig_fault_hook(rig: Any) -> Callable[[str, int | None, int, int | None], Non
             for d in rig.drives:
                 d._send = _dead_send
             if threading.current_thread().name == "stewart-hil-rig":
-                raise RigKilled(0)
+                raise SystemExit(0)     # threading ends the thread silently (exactly SystemExit)
             threading.Thread(target=rig.stop, name="rig-kill", daemon=True).start()
 
     return hook

@@ -53,7 +53,6 @@ BASE_SETS = [
     "run.lockstep=true",            # the rig's SYNC watchdog in its lockstep (wall-clock) form
     "run.move_to_start_s=0.5",      # short runs: the move from the rest pose (50 mm) in 0.5 s
     "run.stop_ramp_s=0.2",
-    "can.sdo_timeout_s=0.2",        # dead nodes cost 0.2 s per SDO at shutdown, not 0.5 s
     # wall-clock watchdog widened so that the load of a shared machine (a lockstep run's cycles
     # take what they take) does not add heartbeat faults of its own to the campaign
     "drive.heartbeat_consumer_ms=2000",
