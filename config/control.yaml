@@ -10,7 +10,11 @@ control:
   # Leg velocity from the leg positions the drives send (0x6064 only in the default PDO map).
   velocity_filter:
     kind: alpha_beta              # alpha_beta (critically damped tracker) | difference (filtered)
-    bandwidth_hz: 60.0            # both closed-loop poles at exp(-2 pi f T)
+    bandwidth_hz: 150.0           # both closed-loop poles at exp(-2 pi f T)
+  # Periods between a measurement and the period its command acts in, beyond the hold (cyclic
+  # synchronous torque: the target latched after SYNC k acts from SYNC k+1). Used for the
+  # sampled-loop limit of the robust term's layer gain (stewart_hil/control/stability.py).
+  actuation_delay_cycles: 1
   # The friction estimators (fast: RJTSC; conservative: RJSC, PIDJSC) share these.
   friction:
     velocity: desired             # desired | measured: velocity in sgn(.) and Y_dot of u1 and (13)-(14)
@@ -29,6 +33,7 @@ control:
     load_filter_s: 0.05           # first-order low-pass of the applied-force load estimate
     load_min_speed_mps: 0.002     # hold the applied-force estimate while |y_dot_d| is below this
     pull_rate_per_s: 20.0         # projection branch 3: eps Gamma a = pull_rate (P(theta) - theta)
+    layer_gain_fraction: 0.8      # eps_eff = max(eps1, rho^2 / (fraction x sampled-loop limit))
   rjsc:
     kp: [1.5, 1.5, 1.5, 1.5, 1.5, 1.5]        # N/mm
     kv: [0.1, 0.1, 0.1, 0.1, 0.1, 0.1]        # N s/mm
@@ -37,6 +42,7 @@ control:
     rho0_n: 265.0                 # RJTSC's 140 + 125 N: gravity and dynamics inside the bound
     rho_e_n_per_m: 100000.0
     actuator_inertia: true        # include the cylinder's own reflected rotor inertia m_a y_ddot_r
+    layer_gain_fraction: 0.8
   pid:
     kp: [100.0, 100.0, 100.0, 100.0, 100.0, 100.0]  # N/mm
     ki: [10.0, 10.0, 10.0, 10.0, 10.0, 10.0]        # N/(mm s)

@@ -292,6 +292,46 @@ _register("rig", "run the virtual rig: six emulated CiA 402 drives on the plant"
           _setup_rig, "stewart_hil.cli:cmd_rig")
 
 
+# -- `stewart-hil drives scan|check|configure` (deployment to real drives: docs/hardware.md) ----
+
+
+def _setup_drives(p: argparse.ArgumentParser) -> None:
+    sub = p.add_subparsers(dest="drives_command", metavar="ACTION")
+    sub.required = True
+    s = sub.add_parser("scan", help="list the nodes on the bus (heartbeat/boot-up, SDO probe, "
+                                    "identity, device type, error register, name)")
+    c = sub.add_parser("check", help="read back every object the configuration sets and print "
+                                     "the differences (exit 1 if any)")
+    k = sub.add_parser("configure", help="write the configuration into the drives (and store "
+                                         "it with --store), then read it back")
+    for q in (s, c, k):
+        _common(q)
+        _bus_args(q)
+    s.add_argument("--probe-all", action="store_true", help="SDO-probe node ids 1..127, not "
+                                                           "only can.node_ids")
+    s.add_argument("--listen", type=float, default=1.0, metavar="S",
+                   help="listen for boot-ups and heartbeats this long first (default 1 s)")
+    s.add_argument("--probe-timeout", type=float, metavar="S",
+                   help="wait this long for the SDO probes' answers (default can.sdo_timeout_s)")
+    k.add_argument("--store", action="store_true",
+                   help="save the parameters in the drives (0x1010:01 'save') where supported")
+
+
+def cmd_drives(args: argparse.Namespace) -> int:
+    from stewart_hil.bus import tools
+
+    cfg = load(args)
+    if args.drives_command == "scan":
+        return tools.run_scan(cfg, args.listen, args.probe_all, args.probe_timeout)
+    if args.drives_command == "check":
+        return tools.run_check(cfg)
+    return tools.run_configure(cfg, args.store)
+
+
+_register("drives", "commission real (or emulated) drives: scan the bus, check or configure "
+          "them against the configuration", _setup_drives, "stewart_hil.cli:cmd_drives")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="stewart-hil", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")

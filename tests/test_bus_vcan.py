@@ -32,7 +32,7 @@ HOW_TO_RUN = ("needs SocketCAN vcan0: run `tools/vcan-vm .venv/bin/python -m pyt
 TIMEOUT_S = int(os.environ.get("STEWART_HIL_VCAN_TEST_TIMEOUT", "600"))
 # Both processes: lockstep, and timeouts sized for an emulated guest CPU.
 SETS = ["can.interface=socketcan", "can.channel=vcan0", "run.lockstep=true",
-        "drive.lockstep_timeout_s=120", "can.sdo_timeout_s=3.0", "can.boot_timeout_s=180",
+        "drive.lockstep_timeout_s=120", "can.sdo_timeout_s=10.0", "can.boot_timeout_s=180",
         "can.state_timeout_s=20", "drive.heartbeat_consumer_ms=10000", "can.log_flush_s=0",
         "can.log_format=log"]
 

@@ -28,11 +28,13 @@ from stewart_hil.control import (
     sign_band,
     tune_gains,
 )
+from stewart_hil.control.stability import gain_limit, spectral_radius
 from stewart_hil.control.tuning import pid_overrides
 from stewart_hil.model import Model
 from stewart_hil.trajectory import Table, hold, tabulate
 
 T = 0.00157
+BW = 150.0          # control.velocity_filter.bandwidth_hz (default)
 
 
 @pytest.fixture(scope="module")
@@ -69,6 +71,11 @@ def alpha_beta_first_velocity(bw_hz: float, delta: np.ndarray) -> np.ndarray:
 
 # ---------------------------------------------------------------------------------------------
 # Velocity filter, sign
+
+
+def test_defaults_assumed_here(cfg):
+    assert cfg["control"]["velocity_filter"] == {"kind": "alpha_beta", "bandwidth_hz": BW}
+    assert cfg["run"]["period_s"] == T
 
 
 def test_alpha_beta_coefficients_and_first_step():
@@ -185,7 +192,7 @@ def test_rjtsc_u1_and_u2_by_hand(cfg, model):
     y = y0 + d
     u = ctrl.update(0, y)
     # by hand
-    v = alpha_beta_first_velocity(60.0, d)
+    v = alpha_beta_first_velocity(BW, d)
     e = y - tab.y_d[0]
     ed = v - tab.y_d_dot[0]
     S1 = 10.0
@@ -198,8 +205,11 @@ def test_rjtsc_u1_and_u2_by_hand(cfg, model):
     s = ed + S1 * e
     rho = 140.0 + 1e5 * np.linalg.norm(e)
     w1 = s * rho
-    assert np.linalg.norm(w1) < 2.0            # inside the boundary layer here
-    u2 = -w1 * rho / 2.0
+    # the boundary layer: eps_1 = 2, widened where rho^2 / eps_1 exceeds 0.8 x the sampled limit
+    d_lim = gain_limit(ctrl.ctx.mode_mass_kg, T, "alpha_beta", BW, 10.0, 1500.0, 100.0, 1)
+    eps = max(2.0, rho * rho / (0.8 * d_lim))
+    assert np.linalg.norm(w1) < eps            # inside the boundary layer here
+    u2 = -w1 * rho / eps
     rec = ctrl.record()
     assert np.allclose(rec["u1"], u1, rtol=1e-9, atol=1e-9)
     assert np.allclose(rec["u2"], u2, rtol=1e-9, atol=1e-9)
@@ -215,10 +225,10 @@ def test_rjtsc_u2_outside_the_boundary_layer(cfg, model):
     ctrl.update(0, y)
     rec = ctrl.record()
     e = y - tab.y_d[0]
-    ed = alpha_beta_first_velocity(60.0, e) - tab.y_d_dot[0]
+    ed = alpha_beta_first_velocity(BW, e) - tab.y_d_dot[0]
     s = ed + 10.0 * e
     rho = 140.0 + 1e5 * np.linalg.norm(e)
-    assert np.linalg.norm(s * rho) >= 2.0
+    assert np.linalg.norm(s * rho) >= rho * rho / 10000.0
     assert np.allclose(rec["u2"], -s / np.linalg.norm(s) * rho)
     assert np.linalg.norm(rec["u2"]) == pytest.approx(rho)
 
@@ -230,7 +240,7 @@ def test_rjtsc_measured_velocity_and_hard_sign_settings(cfg, model):
     ctrl.reset(tab, y0=tab.y_d[0])
     d = np.array([1e-6, -1e-6, 0.0, 2e-6, 0.0, -3e-6])
     ctrl.update(0, tab.y_d[0] + d)
-    v = alpha_beta_first_velocity(60.0, d)
+    v = alpha_beta_first_velocity(BW, d)
     fc0 = 94 + 0.204 * 42.62253698727
     assert np.allclose(ctrl.uf, np.sign(v) * fc0 + v * 142.8)
 
@@ -269,7 +279,7 @@ def test_rjsc_by_hand(cfg, model):
     d = np.array([2e-6, 0.0, 0.0, -1e-6, 0.0, 0.0])
     y = tab.y_d[0] + d
     ctrl.update(0, y)
-    v = alpha_beta_first_velocity(60.0, d)
+    v = alpha_beta_first_velocity(BW, d)
     e, ed = d, v - tab.y_d_dot[0]
     vf = tab.y_d_dot[0]
     fc0 = 94 + 0.204 * 42.62253698727
@@ -280,7 +290,11 @@ def test_rjsc_by_hand(cfg, model):
     rho = 265.0 + 1e5 * np.linalg.norm(e)
     rec = ctrl.record()
     assert np.allclose(rec["u1"], u1)
-    assert np.allclose(rec["u2"], -s * rho * rho / 2.0)
+    # rho^2 / eps_1 = 35000 N s/m is beyond 0.8 x the sampled-loop limit: the layer widens
+    d_lim = gain_limit(ctrl.ctx.mode_mass_kg, T, "alpha_beta", BW, 10.0, 1500.0, 100.0, 1)
+    eps = rho * rho / (0.8 * d_lim)
+    assert eps > 2.0 and float(rec["eps_eff"]) == pytest.approx(eps)
+    assert np.allclose(rec["u2"], -s * rho * rho / eps)
     # no nominal gravity, no M0/C0: a table with other M0, C0, G0 gives the same u1
     assert not ctrl.est.moving
 
@@ -291,7 +305,7 @@ def test_pid_by_hand_and_anti_windup(cfg, model):
     ctrl.reset(tab, y0=tab.y_d[0])
     e = np.array([1e-4, -1e-4, 0.0, 0.0, 2e-4, 0.0])
     ctrl.update(0, tab.y_d[0] + e)
-    v = alpha_beta_first_velocity(60.0, e)
+    v = alpha_beta_first_velocity(BW, e)
     ed = v - tab.y_d_dot[0]
     vf = tab.y_d_dot[0]
     fc0 = 94 + 0.204 * 42.62253698727
@@ -345,6 +359,33 @@ def test_saturation_nonfinite_and_table_bounds(cfg, model, name):
     ctrl.reset()
     assert not ctrl.fault and np.all(np.isfinite(ctrl.update(0, tab.y_d[0])))
     assert ctrl.update(1, np.zeros(5)).shape == (6,) and ctrl.fault     # wrong shape
+
+
+def test_sampled_gain_limit_separates_decay_from_growth():
+    """The layer-gain limit: the linear sampled loop (mass, ZOH, one period of delay, the
+    alpha-beta filter, Kp/Kv/S1 of RJTSC), simulated step by step, decays just below it and
+    grows just above it; the limit falls with a longer delay and a slower filter."""
+    m = 28.1
+    d = gain_limit(m, T, "alpha_beta", BW, 10.0, 1500.0, 100.0, 1)
+    assert 9000.0 < d < 20000.0
+
+    def simulate(D: float) -> float:
+        lam = math.exp(-2 * math.pi * BW * T)
+        a, b = 1 - lam * lam, (1 - lam) ** 2
+        y, v, p, vh, u_prev = 1e-3, 0.0, 1e-3, 0.0, 0.0
+        for _ in range(3000):
+            pm = p + vh * T
+            r = y - pm
+            p, vh = pm + a * r, vh + b / T * r
+            u = -(D * (vh + 10.0 * y)) - 1500.0 * y - 100.0 * vh
+            y, v = y + T * v + T * T / (2 * m) * u_prev, v + T / m * u_prev
+            u_prev = u
+        return abs(y)
+
+    assert simulate(0.97 * d) < 1e-3 and simulate(1.03 * d) > 1e-3
+    assert spectral_radius(0.97 * d, m, T, "alpha_beta", BW, 10.0, 1500.0, 100.0) < 1.0
+    assert gain_limit(m, T, "alpha_beta", BW, 10.0, 1500.0, 100.0, 2) < 0.8 * d
+    assert gain_limit(m, T, "alpha_beta", 60.0, 10.0, 1500.0, 100.0, 1) < d
 
 
 def test_fair_start_is_the_same_for_every_controller(cfg, model):

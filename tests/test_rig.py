@@ -341,3 +341,67 @@ def test_rig_process_reports_config_errors_in_one_line() -> None:
     assert p.returncode == 2
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and "drive.profile" in lines[0], p.stderr
+
+
+class _JumpingClock:
+    """monotonic() plus an offset the plant can bump: the rig 'sees' itself frozen for a while."""
+
+    def __init__(self) -> None:
+        self.offset = 0.0
+
+    def __call__(self) -> float:
+        return time.monotonic() + self.offset
+
+
+class _FreezingPlant(SpringPlant):
+    def __init__(self, clock: _JumpingClock) -> None:
+        super().__init__(6)
+        self.clock = clock
+        self.freeze_at: int | None = None
+
+    def advance(self, motor_torque_nm, dt):
+        super().advance(motor_torque_nm, dt)
+        if self.advances == self.freeze_at:
+            self.clock.offset += 1.0          # one second passes while the rig "stands still"
+
+
+def _heartbeats(bus: can.BusABC, stop: threading.Event, period: float = 0.02) -> None:
+    msg = can.Message(arbitration_id=0x700 + 127, data=b"\x05", is_extended_id=False)
+    while not stop.wait(period):
+        bus.send(msg)
+
+
+@pytest.mark.parametrize("stall", [False, True], ids=["master_silent", "rig_stalled"])
+def test_heartbeat_consumer_blames_the_master_not_a_rig_stall(cfg, buses, stall) -> None:
+    """A master that stops its heartbeat is caught (EMCY 0x8130); a stall of the rig's own
+    thread (its clock jumps 1 s inside one frame, the master's heartbeats keep coming) is not
+    blamed on the master."""
+    mbus, rbus = buses
+    clock = _JumpingClock()
+    plant = _FreezingPlant(clock)
+    with Rig(cfg, rbus, plant=plant, lockstep=True, clock=clock) as rig:
+        master = RawMaster(mbus, rig.node_ids)
+        master.wait_for(lambda m: m.arbitration_id == 0x706)
+        stop = threading.Event()
+        hb = threading.Thread(target=_heartbeats, args=(mbus, stop))
+        hb.start()
+        try:
+            for n in rig.node_ids:
+                master.write(n, 0x1016, 1, 127 << 16 | 600, 4)   # < the 1 s jump
+            deadline = time.monotonic() + 10.0
+            while not all(d.master_heartbeat_seen for d in rig.drives):
+                assert time.monotonic() < deadline, "no master heartbeat reached the drives"
+                time.sleep(0.01)
+            if stall:
+                plant.freeze_at = 1
+                master.send(0x080, b"")               # one SYNC: the plant "freezes" the rig
+                time.sleep(0.6)
+                assert all(d.state is State.SWITCH_ON_DISABLED for d in rig.drives)
+                assert all(d.emcy_count == 0 for d in rig.drives)
+            else:
+                stop.set()
+                m = master.wait_for(lambda m: 0x080 < m.arbitration_id < 0x100, timeout=5.0)
+                assert struct.unpack_from("<H", m.data)[0] == cia402.EMCY_HEARTBEAT
+        finally:
+            stop.set()
+            hb.join()

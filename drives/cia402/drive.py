@@ -636,6 +636,11 @@ class Drive:
         self._consumer_s = ms * 1e-3
         self._hb_master_last = None
 
+    @property
+    def master_heartbeat_seen(self) -> bool:
+        """True while the heartbeat consumer (0x1016) is armed by a heartbeat of the master."""
+        return bool(self._consumer_id) and self._hb_master_last is not None
+
     def sync_timeout_s(self) -> float:
         """The SYNC watchdog's timeout: wall-clock in lockstep, else a number of periods."""
         return self._sync_timeout

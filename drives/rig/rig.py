@@ -39,6 +39,14 @@ logger = logging.getLogger(__name__)
 
 #: Longest block in recv, so that stop() is noticed promptly.
 _MAX_BLOCK_S = 0.05
+#: A receive or a frame that took this much longer than it should means the rig's thread was not
+#: running; before its timers are judged, the other side then gets _STALL_GRACE_S to send what
+#: fell due while everything stood still. Emulation robustness, not physics: without a stall the
+#: timers act exactly at their deadlines.
+_STALL_S = 0.15
+_STALL_GRACE_S = 0.1
+#: Most frames handled in one drain before the timers run.
+_DRAIN_MAX = 10000
 
 
 class Plant(Protocol):
@@ -261,36 +269,66 @@ class Rig:
         except (OSError, AttributeError, OverflowError):
             return math.nan
 
+    def _receive(self, timeout: float) -> can.Message | None:
+        try:
+            return self.bus.recv(timeout)
+        except (can.CanError, ValueError, OSError) as exc:
+            if self._stop.is_set():
+                return None
+            self.errors += 1
+            logger.error("rig: receive failed: %s", exc)
+            time.sleep(0.01)
+            return None
+
+    def _handle(self, msg: can.Message) -> None:
+        with self.lock:
+            try:
+                self.dispatch(msg)
+            except Exception:                          # never let one frame kill the rig
+                self.errors += 1
+                logger.exception("rig: frame 0x%03X %s failed", msg.arbitration_id,
+                                 bytes(msg.data).hex())
+
+    def _drain(self, first_wait: float) -> None:
+        """Handle every frame already received (after waiting up to ``first_wait`` for one)."""
+        msg = self._receive(first_wait)
+        n = 0
+        while msg is not None and n < _DRAIN_MAX:
+            self._handle(msg)
+            n += 1
+            msg = self._receive(0.0)
+        if msg is not None:
+            self._handle(msg)
+
     def _run(self) -> None:
-        recv = self.bus.recv
         clock = self._clock
-        lock = self.lock
         stop = self._stop
+        receive = self._receive
+        handle = self._handle
+        stalled = False
         try:
             while not stop.is_set():
                 now = clock()
                 if now >= self._next_poll:
-                    with lock:
+                    # Judge the timers only on the frames that had arrived by now. If this thread
+                    # was not running for a while (host stall, GC, the GIL held elsewhere), the
+                    # master most likely stood still too: give it _STALL_GRACE_S to send what fell
+                    # due before a heartbeat or SYNC watchdog is judged.
+                    self._drain(_STALL_GRACE_S if stalled else 0.0)
+                    stalled = False
+                    now = clock()
+                    with self.lock:
                         self.poll(now)
                 wait = self._next_poll - now
-                try:
-                    msg = recv(_MAX_BLOCK_S if wait > _MAX_BLOCK_S else (wait if wait > 0 else 0.0))
-                except (can.CanError, ValueError, OSError) as exc:
-                    if stop.is_set():
-                        break
-                    self.errors += 1
-                    logger.error("rig: receive failed: %s", exc)
-                    time.sleep(0.01)
-                    continue
-                if msg is None:
-                    continue
-                with lock:
-                    try:
-                        self.dispatch(msg)
-                    except Exception:                  # never let one frame kill the rig
-                        self.errors += 1
-                        logger.exception("rig: frame 0x%03X %s failed", msg.arbitration_id,
-                                         bytes(msg.data).hex())
+                timeout = _MAX_BLOCK_S if wait > _MAX_BLOCK_S else (wait if wait > 0 else 0.0)
+                msg = receive(timeout)
+                t = clock()
+                if t - now > timeout + _STALL_S:
+                    stalled = True
+                if msg is not None:
+                    handle(msg)
+                    if clock() - t > _STALL_S:
+                        stalled = True
         finally:
             self._cpu_total = time.thread_time()
 

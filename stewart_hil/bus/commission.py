@@ -14,6 +14,11 @@ other pre-defined PDOs 1..4 disabled) -> heartbeat producer 0x1017 and consumer 
 heartbeat, produced from before this step on) -> interpolation period 0x60C2 -> mode 0x6060 = 10,
 confirmed on 0x6061 -> NMT operational (confirmed by heartbeat) -> the CiA 402 state machine to
 operation enabled with SDO writes of 0x6040, each transition confirmed on 0x6041.
+
+With ``can.commissioning: verify`` (the hardware profiles) the PDO / heartbeat / period / mode
+steps are replaced by a read-back of the same objects (:meth:`Commissioner.verify_all`, the list in
+stewart_hil/bus/expected.py): any difference refuses the start with one line. The same steps and
+the same read-back serve ``stewart-hil drives configure`` and ``drives check`` (bus/tools.py).
 """
 
 from __future__ import annotations
@@ -463,7 +468,8 @@ class Commissioner:
                 out.append(Difference(n, e, value))
         return out
 
-    def _prepare_nodes(self) -> None:
+    def prepare_nodes(self) -> None:
+        """Every node up, its identity checked, NMT pre-operational."""
         self.wait_up()
         for n in self.layout.node_ids:
             self.check_identity(n)
@@ -471,7 +477,7 @@ class Commissioner:
 
     def configure_all(self) -> None:
         """Everything up to NMT operational (the drives' power stages stay off)."""
-        self._prepare_nodes()
+        self.prepare_nodes()
         for n in self.layout.node_ids:
             self.reports[n].steps += self.write_config(n)
         self.start_all()
@@ -480,7 +486,7 @@ class Commissioner:
         """``can.commissioning: verify``: the same nodes and identities, but every object is
         read back instead of written; any difference refuses (:class:`DriveConfigMismatch`,
         one line: the first difference and a count). Leaves the nodes pre-operational."""
-        self._prepare_nodes()
+        self.prepare_nodes()
         diffs: list[Difference] = []
         for n in self.layout.node_ids:
             found = self.differences(n)

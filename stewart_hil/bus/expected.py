@@ -11,11 +11,12 @@ The list per node (docs/hardware.md, "What check reads back"):
 
 - identity: device type 0x1000, vendor id 0x1018:01, product code 0x1018:02 (each only when
   ``can.identity`` gives a non-zero value; never written);
-- scaling: motor rated torque 0x6076 in mN m against ``cylinder.motor.rated_torque_nm`` (never
-  written: the drive derives it from its motor data; skipped when the drive has no 0x6076);
+- scaling: motor rated torque 0x6076 in mN m against ``cylinder.motor.rated_torque_nm``
+  (never written: the drive derives it from its motor data; skipped when the drive has none);
 - the pre-defined PDOs 1..4 the layout does not use: COB-ID bit 31 set (disabled), skipped where the
   drive has no such PDO;
-- each configured PDO: COB-ID (valid, the layout's id), transmission type, mapping count and entries;
+- each configured PDO: COB-ID (valid, the layout's id), transmission type, mapping count and
+  entries;
 - heartbeat producer 0x1017 and consumer 0x1016:01 (the master's node id and time);
 - interpolation period 0x60C2:02 (index) and 0x60C2:01 (value);
 - modes of operation 0x6060 = 10 (cyclic synchronous torque).

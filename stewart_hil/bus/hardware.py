@@ -11,7 +11,8 @@ A real-time loop calls ``read()`` at its deadline instead of ``wait_tpdos`` (the
 previous SYNC are in by then) and ``sync()`` after ``write()``.
 
 Lifecycle (:class:`Lifecycle`): UNCONFIGURED -> ``configure()`` (bus budget, bus, commissioning up
-to NMT operational) -> INACTIVE -> ``activate()`` (CiA 402 to operation enabled) -> ACTIVE;
+to NMT operational; with ``can.commissioning: verify`` read back instead of written) -> INACTIVE
+-> ``activate()`` (CiA 402 to operation enabled) -> ACTIVE;
 ``deactivate()`` back to INACTIVE; any drive fault (EMCY, statusword fault bit, unexpected boot-up)
 or a non-finite force command latches FAULT. Commands reach the drives only when ACTIVE; otherwise
 ``write()`` sends zero torque. ``close()`` (idempotent, also the context-manager exit) disables the

@@ -151,6 +151,8 @@ RULES: dict[str, Rule] = {
     "control.rjtsc.load_filter_s": Rule(gt=0.0, le=100.0),
     "control.rjtsc.load_min_speed_mps": Rule(ge=0.0, le=10.0),
     "control.rjtsc.pull_rate_per_s": Rule(gt=0.0, le=1e5),
+    "control.*.layer_gain_fraction": Rule(ge=0.0, le=10.0),
+    "control.actuation_delay_cycles": Rule(ge=0, le=10),
     "control.*.eps1": Rule(gt=0.0, le=1e9),
     "control.*.rho0_n": Rule(ge=0.0, le=1e6),
     "control.*.rho_e_n_per_m": Rule(ge=0.0, le=1e12),

@@ -7,7 +7,7 @@ always finite. Problems never raise inside ``update``: they set bits of ``status
 and a non-finite input or result latches a fault whose output is zero force until ``reset``.
 
 Per-cycle internals for recording are in preallocated arrays (``record()`` gives views; copy them
-if you keep them): e, e_dot, y_dot_hat, u1, u2, u, Fc_hat, Fv_hat, F_L_hat, rho.
+if you keep them): e, e_dot, y_dot_hat, u1, u2, u, Fc_hat, Fv_hat, F_L_hat, rho, eps_eff.
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from stewart_hil.control.filters import VelocityFilter
 from stewart_hil.control.friction import FrictionEstimator, FrictionLaw, sign_band
+from stewart_hil.control.stability import gain_limit
 from stewart_hil.control.settings import (
     ControlContext,
     PIDSettings,
@@ -41,7 +42,7 @@ STATUS_FAULT = 4            # non-finite measurement or result: zero force, latc
 STATUS_NO_TABLE = 8         # update before reset(table): zero force
 
 RECORD_FIELDS = ("e", "e_dot", "y_dot_hat", "u1", "u2", "u", "Fc_hat", "Fv_hat", "F_L_hat",
-                 "rho")
+                 "rho", "eps_eff")
 
 
 class Controller:
@@ -72,6 +73,7 @@ class Controller:
         self.s = np.zeros(n)
         self.F_L_hat = ctx.initial_load_n.copy()
         self.rho = np.zeros(())
+        self.eps_eff = np.zeros(())
         self._a = np.zeros(n)
         self._b = np.zeros(n)
         self._zero = np.zeros(n)
@@ -106,7 +108,7 @@ class Controller:
     def record(self) -> dict[str, F64]:
         return {"e": self.e, "e_dot": self.e_dot, "y_dot_hat": self.filter.v, "u1": self.u1,
                 "u2": self.u2, "u": self.u, "Fc_hat": self.est.fc, "Fv_hat": self.est.fv,
-                "F_L_hat": self.F_L_hat, "rho": self.rho}
+                "F_L_hat": self.F_L_hat, "rho": self.rho, "eps_eff": self.eps_eff}
 
     @property
     def fault(self) -> bool:
@@ -172,7 +174,8 @@ class Controller:
 
 
 class _Robust(Controller):
-    """The robust term u2 of eq. (27) with rho_1 = rho0 + rho_e ||e||."""
+    """The robust term u2 of eq. (27) with rho_1 = rho0 + rho_e ||e|| and the boundary layer
+    eps_eff = max(eps_1, rho_1^2 / (fraction x D_limit)) (see control/stability.py)."""
 
     def __init__(self, ctx: ControlContext, st: RobustSettings, estimator: FrictionEstimator
                  ) -> None:
@@ -184,6 +187,15 @@ class _Robust(Controller):
         self.eps = st.eps1
         self.inv_robust = 1.0 / ctx.robust_length_m
         self._c = np.zeros(6)
+        # the sampled-loop limit of the layer gain rho^2 / eps (in robust units)
+        self.d_limit_si = min(gain_limit(ctx.mode_mass_kg, ctx.period_s, ctx.filter_kind,
+                                         ctx.filter_bandwidth_hz, float(s1), float(kp),
+                                         float(kv), ctx.delay_cycles)
+                              for s1, kp, kv in zip(self.s1, self.kp, self.kv))
+        f = st.layer_gain_fraction
+        # rho^2 / eps_eff <= f D_limit (SI); eps in N x robust unit / s: D_si = rho^2/(eps u_r)
+        self.inv_d_cap = 1.0 / (f * self.d_limit_si * ctx.robust_length_m) if f > 0 else 0.0
+        self.eps_eff = np.full((), self.eps)
 
     def _robust(self) -> None:
         """u2 from s (already in self.s, SI) into self.u2; rho into self.rho."""
@@ -193,16 +205,21 @@ class _Robust(Controller):
         sr = self._c
         np.multiply(self.s, self.inv_robust, out=sr)
         ns = math.sqrt(float(np.dot(sr, sr)))
-        if rho * ns >= self.eps:
+        eps = max(self.eps, rho * rho * self.inv_d_cap)
+        self.eps_eff[()] = eps
+        if rho * ns >= eps:
             np.multiply(sr, -rho / ns, out=self.u2)
         else:
-            np.multiply(sr, -rho * rho / self.eps, out=self.u2)
+            np.multiply(sr, -rho * rho / eps, out=self.u2)
 
     def practical_stability_radius(self) -> tuple[float, float]:
         """(R_z, eta_1) of eq. (36) in SI: eta_1 = lambda_min(S1 Kp, Kv) (diagonal gains),
-        R_z = sqrt(eps_1 / (4 eta_1)) with eps_1 in SI (N m/s); z = [e (m), e_dot (m/s)]."""
+        R_z = sqrt(eps / (4 eta_1)) with eps the boundary layer at rho_1 = rho0 (eps_1, or the
+        widened eps_eff when rho0^2 / eps_1 exceeds the sampled-loop cap) in SI (N m/s);
+        z = [e (m), e_dot (m/s)]."""
         eta = float(min(np.min(self.s1 * self.kp), np.min(self.kv)))
-        eps_si = self.eps * self.ctx.robust_length_m
+        eps0 = max(self.eps, self.st.rho0_n ** 2 * self.inv_d_cap)
+        eps_si = eps0 * self.ctx.robust_length_m
         return math.sqrt(eps_si / (4.0 * eta)), eta
 
     def describe(self) -> dict[str, Any]:
@@ -211,6 +228,9 @@ class _Robust(Controller):
         rz, eta = self.practical_stability_radius()
         d["R_z_si"] = rz
         d["eta1_si"] = eta
+        d["layer_gain_limit_ns_per_m"] = self.d_limit_si
+        d["layer_gain_ns_per_m_at_rho0"] = self.st.rho0_n ** 2 / max(
+            self.eps, self.st.rho0_n ** 2 * self.inv_d_cap) / self.ctx.robust_length_m
         return d
 
 

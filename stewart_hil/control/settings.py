@@ -49,6 +49,8 @@ class ControlContext:
     gain_length_m: float
     robust_length_m: float
     adaptation_length_m: float
+    mode_mass_kg: float         # smallest eigenvalue of M0 at home (the critical sampled mode)
+    delay_cycles: int           # actuation delay in periods (CST: 1)
 
     def describe(self) -> dict[str, Any]:
         f = self.friction
@@ -70,6 +72,8 @@ class ControlContext:
             "gamma1_per_unit": self.gamma1.tolist(),
             "gamma2_per_unit": self.gamma2.tolist(),
             "load_range_n": list(self.load_range_n),
+            "mode_mass_kg": self.mode_mass_kg,
+            "actuation_delay_cycles": self.delay_cycles,
             "initial_estimates": {"load_n": self.initial_load_n.tolist(),
                                   "Fc_n": self.initial_fc_n.tolist(),
                                   "Fv_ns_per_m": self.initial_fv_nspm.tolist()},
@@ -92,7 +96,9 @@ def context_from_config(cfg: "Config", model: "Model | None" = None) -> ControlC
     scaling = Scaling.from_config(cfg)
     f_peak = float(scaling.torque_to_force(cyl["motor"]["peak_torque_nm"]))
     home = np.zeros(6)
-    load0 = np.abs(joint_space_terms(model, home, home).G1)
+    terms0 = joint_space_terms(model, home, home)
+    load0 = np.abs(terms0.G1)
+    mode_mass = float(np.min(np.linalg.eigvalsh(0.5 * (terms0.M1 + terms0.M1.T))))
     lo, hi = (float(x) for x in c["friction"]["load_range_n"])
     if not lo < hi:
         raise cfg.error("control.friction.load_range_n", f"expected [min, max] with min < max, "
@@ -122,6 +128,8 @@ def context_from_config(cfg: "Config", model: "Model | None" = None) -> ControlC
         gain_length_m=u["gain_length_m"],
         robust_length_m=u["robust_length_m"],
         adaptation_length_m=u["adaptation_length_m"],
+        mode_mass_kg=mode_mass,
+        delay_cycles=int(c["actuation_delay_cycles"]),
     )
 
 
@@ -143,6 +151,7 @@ class RobustSettings:
     load_min_speed_mps: float = 0.0
     pull_rate_per_s: float = 0.0
     actuator_inertia: bool = True
+    layer_gain_fraction: float = 0.0
 
     @staticmethod
     def from_config(cfg: "Config", section: str, ctx: ControlContext) -> "RobustSettings":
@@ -150,7 +159,7 @@ class RobustSettings:
         g = ctx.gain_length_m
         extra: dict[str, Any] = {}
         for key in ("load_estimate", "load_filter_s", "load_min_speed_mps", "pull_rate_per_s",
-                    "actuator_inertia"):
+                    "actuator_inertia", "layer_gain_fraction"):
             if key in s:
                 extra[key] = s[key]
         if "pull_rate_per_s" in extra and extra["pull_rate_per_s"] * ctx.period_s >= 1.0:
@@ -170,6 +179,7 @@ class RobustSettings:
             "s1_per_s": self.s1.tolist(), "eps1": self.eps1,
             "rho_1": {"form": "rho0 + rho_e * ||e||", "rho0_n": self.rho0_n,
                       "rho_e_n_per_m": self.rho_e_n_per_m},
+            "layer_gain_fraction": self.layer_gain_fraction,
         }
         if self.section == "rjtsc":
             d["load_estimate"] = {"kind": self.load_estimate, "filter_s": self.load_filter_s,

@@ -227,6 +227,9 @@ def run(cfg: "Config", opts: RunOptions, *, bus: "can.BusABC | None" = None,
     def on_signal(signum: int, _frame: Any) -> None:
         stop.request(f"signal {signal.Signals(signum).name}")
 
+    if opts.handle_signals and threading.current_thread() is threading.main_thread():
+        for s in (signal.SIGINT, signal.SIGTERM):   # from here on a signal only asks to stop
+            old_handlers[s] = signal.signal(s, on_signal)
     try:
         hw.configure()                               # budget, commissioning (raises: exit 2)
         if opts.verify_maps:
@@ -254,9 +257,6 @@ def run(cfg: "Config", opts: RunOptions, *, bus: "can.BusABC | None" = None,
         stop_n = int(math.ceil(float(cfg["run"]["stop_ramp_s"]) / period))
         hold_n = int(math.ceil(opts.hold_s / period))
         qs_n = _quick_stop_cycles(cfg)
-        if opts.handle_signals and threading.current_thread() is threading.main_thread():
-            for s in (signal.SIGINT, signal.SIGTERM):
-                old_handlers[s] = signal.signal(s, on_signal)
         if stop.reason is not None:          # a signal during the start-up: nothing moved
             raise KeyboardInterrupt
         enable_n = _enable_cycles(cfg)
@@ -268,8 +268,12 @@ def run(cfg: "Config", opts: RunOptions, *, bus: "can.BusABC | None" = None,
         if opts.dry_run:
             echo("drives           left disabled: dry run, torques recorded, not sent")
         cyc.sync0 = hw.cycle
-        _cycle_loop(bare, opts, hw, controller, model, table, n_cycles, record, stop, events,
-                    stop_from, prepare, stop_n, hold_n, qs_n, q0, y0, cyc, echo)
+        from stewart_hil.runtime.live import LiveView
+
+        with LiveView(opts.live, f"{opts.trajectory} / {opts.controller}") as live:
+            _cycle_loop(bare, opts, hw, controller, model, table, n_cycles, record, stop,
+                        events, stop_from, prepare, stop_n, hold_n, qs_n, q0, y0, cyc, echo,
+                        live if opts.live else None)
     except KeyboardInterrupt:
         stop.request("interrupted")
     except Exception as exc:  # noqa: BLE001 - every error after commissioning ends in a record
@@ -343,26 +347,40 @@ def _enable_cycles(cfg: "Config") -> int:
 
 
 def _wait_tpdos(hw: Any, lockstep: bool, wait_rt: float, first_s: float, gap_s: float,
-                t_sync: float) -> bool:
-    """Real time: wait up to ``wait_rt``. Lockstep: wait up to ``first_s`` for the first frame
-    of the cycle, then as long as frames keep coming at most ``gap_s`` apart. True when every
-    synchronous TPDO of this cycle is in."""
+                t_sync: float, expect: int | None = None) -> bool:
+    """Real time: wait up to ``wait_rt``. Lockstep: wait up to ``first_s`` for the first TPDO
+    of the cycle, then as long as TPDOs keep coming at most ``gap_s`` apart (a missing TPDO costs
+    one gap, not a timeout); with ``expect`` (fewer than all: legs known silent), return once
+    that many are in. True when every synchronous TPDO of this cycle is in."""
     if not lockstep:
         return bool(hw.wait_tpdos(wait_rt))
-    counters = hw.link.counters
-    seen = counters.rx
-    got_any = False
+    # TPDOs of this cycle so far (DriveInterface keeps the count; no public accessor yet)
+    fresh = lambda: hw._fresh  # noqa: E731
     perf = time.perf_counter
-    while True:
-        if hw.wait_tpdos(gap_s):
+    seen = fresh()
+    last = perf()
+    slice_s = min(gap_s, 0.002)
+    if expect is None:
+        while True:
+            if hw.wait_tpdos(slice_s):
+                return True
+            now = perf()
+            n = fresh()
+            if n != seen:
+                seen, last = n, now
+                continue
+            if (seen > 0 and now - last >= gap_s) or now - t_sync >= first_s:
+                return False
+    while seen < expect:
+        if hw.wait_tpdos(slice_s):
             return True
-        rx = counters.rx
-        if rx != seen:
-            seen = rx
-            got_any = True
-            continue
-        if got_any or perf() - t_sync >= first_s:
+        now = perf()
+        n = fresh()
+        if n != seen:
+            seen, last = n, now
+        elif (seen > 0 and now - last >= gap_s) or now - t_sync >= first_s:
             return False
+    return False
 
 
 def _pre_cycles(hw: Any, opts: RunOptions, timeout_s: float) -> np.ndarray:
@@ -439,11 +457,12 @@ def _cycle_loop(cfg: "Config", opts: RunOptions, hw: Any, controller: Any, model
                 table: Any, n_cycles: int, record: RunRecord, stop: _StopRequest,
                 events: list[dict[str, Any]], stop_from: Any, prepare: Any, stop_n: int,
                 hold_n: int, qs_n: int, q0: np.ndarray, y0: np.ndarray, cyc: _Cycle,
-                echo: Callable[[str], None]) -> None:
+                echo: Callable[[str], None], live: Any = None) -> None:
     from stewart_hil.model import forward_kinematics
 
     period = float(cfg["run"]["period_s"])
     lockstep = opts.lockstep
+    late_limit = float(cfg["run"]["late_fraction"]) * period
     wait_rt = opts.tpdo_wait_fraction * period
     first_s, gap_s = opts.lockstep_first_s, opts.lockstep_gap_s
     stale_limit = int(cfg["can"]["stale_cycles"])
@@ -467,6 +486,8 @@ def _cycle_loop(cfg: "Config", opts: RunOptions, hw: Any, controller: Any, model
         pacer.start()
     perf = time.perf_counter
     rec = controller.record()      # views of the law's arrays (updated in place)
+    per_leg = len(hw.layout.sync_tpdos)
+    expect: int | None = None      # safe stop with silent legs: the TPDOs still to expect
     # the drives are enabled inside the loop (SYNC never pauses, so no drive's SYNC watchdog
     # can fire while they walk the CiA 402 machine); zero torque until all are enabled
     enabling = enabled
@@ -533,7 +554,7 @@ def _cycle_loop(cfg: "Config", opts: RunOptions, hw: Any, controller: Any, model
         cyc.row_pending = True
         if opts.fault_hook is not None:
             opts.fault_hook(cyc.cycle)
-        _wait_tpdos(hw, lockstep, wait_rt, first_s, gap_s, t_sync)
+        _wait_tpdos(hw, lockstep, wait_rt, first_s, gap_s, t_sync, expect)
         t_rx = perf()
         m = hw.read()
         y = m.lengths_m
@@ -554,12 +575,11 @@ def _cycle_loop(cfg: "Config", opts: RunOptions, hw: Any, controller: Any, model
                                "node": ev.node, "code": ev.code, "message": str(ev)})
         t_now = cyc.cycle * period
         found = monitor.check(cyc.cycle, cyc.sync, t_now, m, y, max_age, fk.ok,
-                              getattr(fk, "reason", "") if not fk.ok else "",
+                              fk.reason if not fk.ok else "",
                               controller.fault, sent or safe, counters.tx_errors,
                               counters.bad_length + counters.unknown_id)
-        if found is not None and not safe:
-            if enabling:
-                raise CommsError(f"while enabling the drives: {found.message}")
+        refuse = found is not None and not safe and enabling
+        if found is not None and not safe and not enabling:
             stop.safe_stop(found)
         row = record.row()
         row[0] = cyc.cycle
@@ -587,8 +607,14 @@ def _cycle_loop(cfg: "Config", opts: RunOptions, hw: Any, controller: Any, model
         row[_FLAGS] = monitor.flags
         row[_AGE] = ages
         cyc.row_pending = False
+        if refuse:
+            assert found is not None
+            cyc.cycle += 1
+            raise CommsError(f"while enabling the drives: {found.message}")
         if found is not None and not safe:
             echo(found.line())          # once: the cycle is complete, nothing waits on it
+        if live is not None and cyc.cycle % 64 == 63:
+            _live_snapshot(live, record, cyc, hw, m, period, late_limit)
         if safe:
             safe_cycles += 1
             safe_left -= 1
@@ -597,6 +623,7 @@ def _cycle_loop(cfg: "Config", opts: RunOptions, hw: Any, controller: Any, model
             # answers, SYNC stops at once and the drives' own watchdogs take over
             alive = ages <= stale_limit
             n_alive = int(alive.sum())
+            expect = n_alive * per_leg if n_alive < len(alive) else None
             if n_alive == 0 or safe_left <= 0 or (
                     safe_cycles > 1 and n_alive == len(alive)
                     and _all_stopped(m.statuswords, alive)):
@@ -611,6 +638,32 @@ def _cycle_loop(cfg: "Config", opts: RunOptions, hw: Any, controller: Any, model
             cyc.phase = PHASES["motion"]
         k += 1
         cyc.cycle += 1
+
+
+_PHASE_NAMES = {v: k for k, v in PHASES.items()}
+
+
+def _live_snapshot(live: Any, record: RunRecord, cyc: _Cycle, hw: Any, m: Any,
+                   period: float, late_limit: float) -> None:
+    """Every 64 cycles, after the row: what the live view shows (its thread formats it)."""
+    n = record.n
+    rows = record.data[max(0, n - 64): n]
+    e = pose_to_report(rows[:, _Q] - rows[:, _Q_D])
+    prev = live.snapshot.get("max_err")
+    err = np.nanmax(np.abs(e), axis=0) if np.isfinite(e).any() else np.zeros(6)
+    if prev is not None:
+        err = np.fmax(err, prev)
+    lat = rows[:, _LATE]
+    live.snapshot = {
+        "t": cyc.cycle * period, "cycle": cyc.cycle, "phase": _PHASE_NAMES.get(cyc.phase, "?"),
+        "max_err": err, "stale": int(live.snapshot.get("stale", 0))
+        + int(np.sum(rows[:, _MAX_AGE] > 0)),
+        "late": int(live.snapshot.get("late", 0)) + int(np.sum(lat > late_limit)),
+        "overruns": int(live.snapshot.get("overruns", 0))         # real time only (paced)
+        + (int(np.sum(rows[:, _CYCLE_S] > period)) if np.isfinite(lat).any() else 0),
+        "bus_load": hw.budget.fraction,
+        "drives": [cia402.state_name(int(w)).split()[-1].lower() for w in m.statuswords],
+    }
 
 
 _TORQUE_OFF_NAMES = frozenset(s.name for s in TORQUE_OFF_STATES)

@@ -21,7 +21,6 @@ scalar reductions); only the cycle that finds a fault builds its message.
 from __future__ import annotations
 
 import math
-import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Callable
@@ -194,8 +193,12 @@ class SafetyMonitor:
         self.max_step = self.rate_margin * self.v_max * period
         self.enabled = enabled          # the drives are expected in OPERATION ENABLED
         self._not_sent_reason = not_sent_reason or (lambda: "")
-        self._y_prev = np.full(n, np.nan)
+        self._y_prev = np.full(n, np.nan)     # each leg's last fresh sample ...
+        self._gap = np.zeros(n)               # ... and the cycles since it
         self._dy = np.zeros(n)
+        self._lim = np.zeros(n)
+        self._fresh = np.zeros(n, dtype=bool)
+        self._over = np.zeros(n, dtype=bool)
         self._sw = np.zeros(n, dtype=np.int64)
         self._bad = np.zeros(n, dtype=bool)
         self._have_prev = False
@@ -207,6 +210,7 @@ class SafetyMonitor:
     def arm(self, y: np.ndarray, tx_errors: int, bad_frames: int) -> None:
         """Start from the pre-cycle state (no leg-rate check against older values)."""
         self._y_prev[:] = y
+        self._gap[:] = 0.0
         self._have_prev = bool(np.isfinite(y).all())
         self._tx_errors = tx_errors
         self._bad_frames = bad_frames
@@ -262,17 +266,27 @@ class SafetyMonitor:
                     f"node {self.node_ids[i]}: statusword {cia402.state_name(w)}"
                     for i, w in zip(legs, words)), cycle, sync, t, [i + 1 for i in legs],
                     [self.node_ids[i] for i in legs])
+        # a leg may move at most margin x v_max x T per cycle since its last fresh sample (a
+        # stale leg repeats its old value; the next fresh one may have moved several cycles)
+        fresh = self._fresh
+        np.equal(m.age_cycles, 0, out=fresh)
+        self._gap += 1.0
         if stop is None and self._have_prev:
             dy = self._dy
             np.subtract(y, self._y_prev, out=dy)
             np.abs(dy, out=dy)
-            worst = float(dy.max())
-            if worst > self.max_step:                      # NaN compares False: below
-                i = int(dy.argmax())
-                stop = SafeStop("leg_rate", f"leg {i + 1} moved {worst * 1e3:.3f} mm in one cycle "
-                                f"({worst / self.period:.2f} m/s; limit {self.rate_margin:g} x "
-                                f"{self.v_max:.3f} m/s, the cylinder's speed limit)",
-                                cycle, sync, t, [i + 1], [self.node_ids[i]])
+            np.multiply(self._gap, self.max_step, out=self._lim)
+            over = self._over
+            np.greater(dy, self._lim, out=over)            # NaN compares False: not here
+            np.logical_and(over, fresh, out=over)
+            if over.any():
+                i = int(np.flatnonzero(over)[0])
+                n = int(self._gap[i])
+                stop = SafeStop("leg_rate", f"leg {i + 1} moved {dy[i] * 1e3:.3f} mm in {n} "
+                                f"cycle{'s' if n > 1 else ''} ({dy[i] / (n * self.period):.2f} "
+                                f"m/s; limit {self.rate_margin:g} x {self.v_max:.3f} m/s, the "
+                                f"cylinder's speed limit)", cycle, sync, t, [i + 1],
+                                [self.node_ids[i]])
         if stop is None:
             lo = float(y.min())
             hi = float(y.max())
@@ -292,7 +306,8 @@ class SafetyMonitor:
                             if controller_fault else
                             f"the force command was not sent ({self._not_sent_reason()})",
                             cycle, sync, t)
-        self._y_prev[:] = y
+        np.copyto(self._y_prev, y, where=fresh)
+        np.copyto(self._gap, 0.0, where=fresh)
         self._have_prev = True
         if stop is not None:
             flags |= FLAG_SAFE_STOP
@@ -312,31 +327,28 @@ def all_safe(statuswords: Any, fresh: Any, states: frozenset[cia402.State] = SAF
 # -- hooks for fault injection on an in-process rig ---------------------------------------------
 
 
-class RigKilled(SystemExit):
-    """Raised inside the rig's receive thread by :func:`rig_fault_hook` on ``kill_rig``: the
-    thread ends at once, without handling the frame that fired it (threading ignores
-    SystemExit)."""
-
-
 def _dead_send(cob_id: int, data: bytes) -> None:
+    return None
+
+
+def _dead_dispatch(msg: Any) -> None:
     return None
 
 
 def rig_fault_hook(rig: Any) -> Callable[[str, int | None, int, int | None], None]:
     """A FaultyBus hook acting on an in-process rig: ``emcy`` puts that drive really into its
     fault state (``rig.inject_fault``: torque off, its own EMCY and statusword); ``kill_rig``
-    silences every drive at once and ends the rig's receive thread (abruptly when the hook runs
-    in that thread, i.e. the rig-side wrapper fired it)."""
+    kills the rig at once, from any thread: no frame it receives is handled any more (the one
+    that fired the hook included), no drive sends anything, the plant stops (it only moves on a
+    handled SYNC). The rig's thread idles until the rig is stopped."""
 
     def hook(kind: str, node: int | None, cycle: int, code: int | None) -> None:
         if kind == "emcy" and node is not None and node in rig.by_node:
             rig.inject_fault(node, int(code if code is not None else 0x1000))
         elif kind == "kill_rig":
+            rig.dispatch = _dead_dispatch
             for d in rig.drives:
                 d._send = _dead_send
-            if threading.current_thread().name == "stewart-hil-rig":
-                raise SystemExit(0)     # threading ends the thread silently (exactly SystemExit)
-            threading.Thread(target=rig.stop, name="rig-kill", daemon=True).start()
 
     return hook
 
@@ -365,6 +377,6 @@ def jsonable_events(events: Any) -> list[dict[str, Any]]:
 
 
 __all__ = ["FLAG_BAD_FRAME", "FLAG_EVENT", "FLAG_SAFE_STOP", "FLAG_STALE", "FLAG_TX_ERROR",
-           "RigKilled", "SAFE_STATES", "STOP_KINDS", "SafeStop", "SafetyMonitor",
+           "SAFE_STATES", "STOP_KINDS", "SafeStop", "SafetyMonitor",
            "TORQUE_OFF_STATES", "all_safe", "check_interface", "check_start_legs",
            "exit_code_for_signal", "jsonable_events", "rig_fault_hook", "verify_pdo_maps"]

@@ -51,25 +51,27 @@ import numpy as np
 # The campaign's configuration (on top of the defaults), and why:
 BASE_SETS = [
     "run.lockstep=true",            # the rig's SYNC watchdog in its lockstep (wall-clock) form
-    "run.move_to_start_s=0.5",      # short runs: the move from the rest pose (50 mm) in 0.5 s
-    "run.stop_ramp_s=0.2",
+    "rig.initial_pose=[0.0, 0.0, -0.01, 0.0, 0.0, 0.0]",   # short runs: rest 10 mm below home,
+    "run.move_to_start_s=0.2",      # the move from there in 0.2 s,
+    "run.stop_ramp_s=0.2",          # a 0.2 s stop ramp
     # wall-clock watchdog widened so that the load of a shared machine (a lockstep run's cycles
     # take what they take) does not add heartbeat faults of its own to the campaign
     "drive.heartbeat_consumer_ms=2000",
 ]
 TRAJECTORY = """\
 trajectory:
-  description: "fault campaign: short roll 3 deg / 1 Hz"
+  description: "fault campaign: short roll 3 deg / 1.5 Hz"
   periods: 1
-  ramp_in_s: 0.2
-  ramp_out_s: 0.2
-  hold_start_s: 0.05
-  hold_end_s: 0.05
+  ramp_in_s: 0.1
+  ramp_out_s: 0.1
+  hold_start_s: 0.02
+  hold_end_s: 0.02
   sines:
-    - {dof: roll, amplitude: 3.0, frequency_hz: 1.0}
+    - {dof: roll, amplitude: 3.0, frequency_hz: 1.5}
 """
-MAX_CYCLES = 420                    # table rows: ~318 move-to-start, then the motion
-MOMENTS = (60, 200, 360, 470)       # SYNCs: move-to-start (x2), motion, stop ramp
+MAX_CYCLES = 340                    # table rows: 128 move-to-start, then 0.33 s of the motion
+MOMENTS = (60, 200, 280, 370)       # SYNCs: move-to-start, motion (x2), stop ramp
+HOLD_S = 0.02
 SETTLE_S = 0.5
 TPDO1 = "0x181-0x186"
 RPDO1 = "0x201-0x206"
@@ -77,8 +79,11 @@ RPDO1 = "0x201-0x206"
 DETECTION = {
     "drop": "a dropped TPDO or SYNC: the leg's TPDO age >= 1 in the record at that SYNC "
             "(tolerated up to can.stale_cycles); longer losses: safe stop (stale)",
-    "delay": "a TPDO later than the lockstep wait: age >= 1 at that SYNC (tolerated); "
-             "persistent delays beyond can.stale_cycles: safe stop (stale)",
+    "delay": "a TPDO held for 1-2 SYNCs: age >= 1 at that SYNC (tolerated); a node's TPDOs "
+             "all delayed by more than can.stale_cycles SYNCs: safe stop (stale). Delays in "
+             "milliseconds are no fault in lockstep (the loop waits for the TPDOs); a steady "
+             "delay of <= can.stale_cycles SYNCs is flagged only where it starts (a PDO carries "
+             "no sequence number)",
     "dup": "not detectable by design: a copy carries the same cycle's value and does not count "
            "twice; harmless (deviation from the baseline is reported)",
     "corrupt": "wrong length: counted, ignored, age >= 1 (tolerated); a value changed by more "
@@ -87,8 +92,8 @@ DETECTION = {
                "within what the leg could have moved (their largest error is reported)",
     "busoff": "no frame in or out: TPDO ages grow (flagged, age >= 1); beyond can.stale_cycles "
               "a safe stop (stale); the drives' own watchdogs disable them",
-    "silent": "a node's frames stop: its TPDO age grows; safe stop (stale) after "
-              "can.stale_cycles",
+    "silent": "a node's frames stop: its TPDO age grows (flagged, age >= 1); safe stop (stale) "
+              "after can.stale_cycles",
     "emcy": "the drive faults (torque off, its EMCY, FAULT statusword): safe stop (drive_emcy) "
             "in the cycle the EMCY arrives",
     "kill_rig": "the rig's thread ends: every TPDO stops; safe stop (stale); safe = the loop has "
@@ -127,8 +132,8 @@ def build_jobs(seeds: int, kinds: set[str] | None = None, quick: bool = False) -
                 "master", s, at, "tolerated")
             add("delay", "tpdo 1 sync rate 0.02", f"delay:ids={TPDO1},dir=rx,syncs=1,rate=0.02,"
                 f"at={at},cycles={win}", "master", s, at, "tolerated")
-            add("delay", "tpdo 40 ms rate 0.01", f"delay:ids={TPDO1},dir=rx,ms=40,rate=0.01,"
-                f"at={at},cycles={win}", "master", s, at, "tolerated")
+            add("delay", "tpdo 2 syncs rate 0.01", f"delay:ids={TPDO1},dir=rx,syncs=2,"
+                f"rate=0.01,at={at},cycles={win}", "master", s, at, "tolerated")
             add("dup", "tpdo rate 0.05", f"dup:ids={TPDO1},dir=rx,rate=0.05,at={at},cycles={win}",
                 "master", s, at, "tolerated")
             add("dup", "rpdo at rig rate 0.05", f"dup:ids={RPDO1},dir=rx,rate=0.05,at={at},"
@@ -159,6 +164,11 @@ def build_jobs(seeds: int, kinds: set[str] | None = None, quick: bool = False) -
         add("busoff", "rig 50 cycles", f"busoff:at={at},cycles=50", "rig", 1, at, "safe_stop")
         add("silent", "node silent (master rx)", f"silent:node={1 + at % 6},dir=rx,at={at}",
             "master", 1, at, "safe_stop")
+        add("silent", "node silent 2 cycles (within stale_cycles)",
+            f"silent:node={1 + (at + 3) % 6},dir=tx,at={at},cycles=2", "rig", 1, at,
+            "tolerated")
+        add("busoff", "rig 2 cycles (within stale_cycles)", f"busoff:at={at},cycles=2", "rig", 1,
+            at, "tolerated")
         add("emcy", "EMCY frame only (drive did not fault)",
             f"emcy:node={1 + at % 6},at={at},code=0x5000,hook=0,dir=rx", "master", 1, at,
             "safe_stop")
@@ -224,7 +234,7 @@ def run_job(job: Job | None, traj: str, work: str, max_cycles: int = MAX_CYCLES,
         rig.sync = sync
 
     opts = RunOptions(trajectory=traj, lockstep=True, out_dir=out, max_cycles=max_cycles,
-                      plots=False, handle_signals=False, live=False)
+                      plots=False, handle_signals=False, live=False, hold_s=HOLD_S)
     t0 = time.perf_counter()
     try:
         res = simulate(cfg, opts, echo=lambda line: None, rig_hook=rig_hook, bus_wrap=bus_wrap)
@@ -249,6 +259,7 @@ def run_job(job: Job | None, traj: str, work: str, max_cycles: int = MAX_CYCLES,
         "exit_code": res.exit_code,
         "wall_s": wall,
         "summary_safe_stop": summary.get("safe_stop"),
+        "stop_reason": summary.get("stop_reason"),
         "rows_csv": csv_rows,
         "rows_json": run_json.get("rows"),
         "syncs_in_loop": summary.get("safety", {}).get("syncs_in_loop"),
@@ -256,6 +267,7 @@ def run_job(job: Job | None, traj: str, work: str, max_cycles: int = MAX_CYCLES,
         "shutdown_problems": len(summary.get("shutdown_problems", [])),
         "events": {side: [list(e) for e in w.events] for side, w in wrappers.items()},
         "rec_sync": data["sync"].astype(int).tolist() if csv_rows else [],
+        "rec_phase": data["phase"].astype(int).tolist() if csv_rows else [],
         "rec_ages": np.stack([data[f"age{i}"] for i in range(6)], 1).tolist() if csv_rows else [],
         "rec_y": np.stack([data[f"y{i}"] for i in range(6)], 1).tolist() if csv_rows else [],
         "plant_cycle": plant["cycle"],
@@ -281,6 +293,14 @@ def run_job(job: Job | None, traj: str, work: str, max_cycles: int = MAX_CYCLES,
 def _pose_err(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
     d = np.abs(a - b)
     return float(d[:, :3].max()) * 1e3, float(np.degrees(d[:, 3:].max()))
+
+
+def _table_start(obs: dict[str, Any]) -> int:
+    """The SYNC of the first cycle after the in-loop enabling (phase 5)."""
+    for s, p in zip(obs["rec_sync"], obs["rec_phase"]):
+        if p != 5:
+            return int(s)
+    return 0
 
 
 def evaluate(obs: dict[str, Any], base: dict[str, Any]) -> dict[str, Any]:
@@ -310,8 +330,9 @@ def evaluate(obs: dict[str, Any], base: dict[str, Any]) -> dict[str, Any]:
         mine = [e for e in mine if e[3] is None and str(e[4]).startswith("start")]
     inj_sync = int(mine[0][0]) if mine else None
     last_sync = rec_sync[-1] if rec_sync else None
-    injected = detected = undetectable = after_stop = 0
+    injected = detected = undetectable = after_stop = late_frame = 0
     max_undetected_err = 0.0
+    missed_detail: list[Any] = []
     for e in mine:
         cyc, cob = int(e[0]), e[3]
         if stop_sync is not None and cyc > stop_sync:
@@ -331,6 +352,14 @@ def evaluate(obs: dict[str, Any], base: dict[str, Any]) -> dict[str, Any]:
             else:
                 leg = node_ids.index(cob & 0x7F) if (cob & 0x7F) in node_ids else None
                 hit = leg is not None and ages[r][leg] >= 1
+                if not hit and leg is not None and r > 0 and ages[r - 1][leg] >= 1:
+                    # the frame the fault took was the previous cycle's, arriving late: the
+                    # master had flagged that cycle, and this cycle's own frame came in time
+                    hit = True
+                    late_frame += 1
+                if not hit:
+                    missed_detail.append([cyc, cob, ages[max(0, r - 1): r + 2, leg].tolist()
+                                          if leg is not None else None, str(e[4])])
             detected += int(hit or (stop_sync == cyc))
             continue
         if kind == "corrupt":
@@ -350,7 +379,13 @@ def evaluate(obs: dict[str, Any], base: dict[str, Any]) -> dict[str, Any]:
                 hit = bool((ages[r + 1] >= 1).any())
             detected += int(hit)
             continue
-        # silent, emcy, kill_rig: the safe stop is the detection
+        if kind == "silent":
+            nodes = [int(x) for x in str(e[4]).split("node", 1)[1].split("|")]
+            legs_ = [node_ids.index(n) for n in nodes if n in node_ids]
+            hit = any(ages[r][i] >= 1 for i in legs_) or (ss is not None and stop_sync >= cyc)
+            detected += int(hit)
+            continue
+        # emcy, kill_rig: the safe stop is the detection
         detected += int(ss is not None and stop_sync >= cyc)
 
     # timing in plant periods (rig cycles): SYNCs the rig never processed do not count
@@ -367,6 +402,8 @@ def evaluate(obs: dict[str, Any], base: dict[str, Any]) -> dict[str, Any]:
         "detected": detected, "undetectable": undetectable, "after_stop": after_stop,
         "max_undetected_error_m": max_undetected_err,
         "safe_stop": ss["kind"] if ss else None, "exit_code": obs["exit_code"],
+        "safe_stop_message": ss["message"] if ss else None, "late_frame": late_frame,
+        "missed_detail": missed_detail,
         "rows_lost": (obs["syncs_in_loop"] or 0) - obs["rows_csv"] +
         abs((obs["rows_json"] or 0) - obs["rows_csv"]),
         "wall_s": obs["wall_s"],
@@ -386,6 +423,7 @@ def evaluate(obs: dict[str, Any], base: dict[str, Any]) -> dict[str, Any]:
         if kind == "kill_rig":
             out["cycles_to_safe"] = last_sync - inj_sync         # the loop has stopped
             out["cycles_to_torque_off"] = None
+            out["safe_after_detect"] = last_sync - stop_sync
         else:
             first_safe = next((pcyc[i] for i in range(len(pcyc))
                                if pcyc[i] >= det_p and set(states[i]) <= safe_states), None)
@@ -393,24 +431,24 @@ def evaluate(obs: dict[str, Any], base: dict[str, Any]) -> dict[str, Any]:
                               if pcyc[i] >= det_p and set(states[i]) <= off_states), None)
             out["cycles_to_safe"] = first_safe - inj_p if first_safe is not None else None
             out["cycles_to_torque_off"] = first_off - inj_p if first_off is not None else None
-        cs = out["cycles_to_safe"]
-        out["safe_after_detect"] = (cs - out["cycles_to_detect"]) if cs is not None else None
+            out["safe_after_detect"] = first_safe - det_p if first_safe is not None else None
         d = idx_of.get(det_p)
         if d is not None:
             out["max_excursion_mm"], out["max_excursion_deg"] = _pose_err(
                 pose[d:], np.broadcast_to(pose[d], pose[d:].shape))
-    # deviation from the fault-free baseline, from the injection to the detection (or the end)
-    bcyc = base["plant_cycle"]
+    # deviation from the fault-free baseline, from the injection to the detection (or the end),
+    # aligned on the SYNC the table started (the in-loop enabling may take a cycle more or less)
     bpose = np.array(base["plant_pose"])[: base["run_plant_cycles"]]
+    shift = _table_start(obs) - _table_start(base)
     if inj_p is not None:
         end = det_p if det_p is not None else obs["run_plant_cycles"]
         lo_i = idx_of.get(inj_p)
-        n = min(end, obs["run_plant_cycles"], len(bcyc))
-        if lo_i is not None and n > inj_p:
-            seg = pose[lo_i: lo_i + (n - inj_p)]
-            bseg = bpose[inj_p - 1: inj_p - 1 + len(seg)]
+        if lo_i is not None and end > inj_p:
+            seg = pose[lo_i: lo_i + (end - inj_p)]
+            b0 = inj_p - 1 - shift
+            bseg = bpose[max(0, b0): max(0, b0) + len(seg)]
             m = min(len(seg), len(bseg))
-            if m:
+            if m and b0 >= 0:
                 out["max_deviation_mm"], out["max_deviation_deg"] = _pose_err(seg[:m], bseg[:m])
     final = obs["final_states"] or {}
     plant_final = states[-1] if states else []
@@ -458,6 +496,7 @@ def aggregate(results: list[dict[str, Any]]) -> dict[str, Any]:
             "detected": det,
             "undetectable": und,
             "missed": inj - det - und,
+            "detected_as_late_frame": sum(r["late_frame"] for r in rs),
             "tolerated": sum(r["detected"] for r in rs if not r["safe_stop"]),
             "safe_stops": len(stops),
             "safe_stops_expected": sum(1 for r in rs if r["expect"] == "safe_stop"),
@@ -482,13 +521,17 @@ def aggregate(results: list[dict[str, Any]]) -> dict[str, Any]:
             "drives_off_at_end": sum(1 for r in rs if r.get("drives_off_at_end")),
             "master_confirmed_disabled": sum(1 for r in rs if r["master_confirmed_disabled"]),
             "detection": DETECTION[kind],
+            "unexpected_detail": [f"{r['variant']}: {r['safe_stop_message']}" for r in rs
+                                  if r["unexpected_stop"] or (r["safe_stop"]
+                                                              and r["expect"] == "tolerated")][:5],
+            "missed_detail": [d for r in rs for d in r["missed_detail"]][:5],
         }
     return kinds
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--seeds", type=int, default=4)
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--kinds", help="comma-separated subset of " + ",".join(DETECTION))
     ap.add_argument("--quick", action="store_true", help="one seed, one moment")
@@ -509,9 +552,11 @@ def main(argv: list[str] | None = None) -> int:
         shutil.rmtree(work, ignore_errors=True)
     wall = time.perf_counter() - t0
     base = bases[0]
-    repeat = (np.array(bases[0]["plant_pose"]).shape == np.array(bases[1]["plant_pose"]).shape
-              and bool(np.array_equal(np.array(bases[0]["plant_pose"]),
-                                      np.array(bases[1]["plant_pose"]))))
+    p0, p1 = (np.array(b["plant_pose"])[: b["run_plant_cycles"]] for b in bases)
+    k = _table_start(bases[1]) - _table_start(bases[0])
+    a, b = (p0, p1[k:]) if k >= 0 else (p0[-k:], p1)
+    m = min(len(a), len(b))
+    repeat_mm = float(np.abs(a[:m, :3] - b[:m, :3]).max() * 1e3) if m else None
     results = [evaluate(o, base) for o in obs]
     kinds_out = aggregate(results)
     all_runs = results
@@ -532,12 +577,13 @@ def main(argv: list[str] | None = None) -> int:
         "jobs": args.jobs,
         "cpu_count": os.cpu_count(),
         "config_overrides": BASE_SETS,
-        "trajectory": "short roll 3 deg / 1 Hz after a 0.5 s move to start",
+        "trajectory": "roll 3 deg / 1.5 Hz (0.1 s ramp-in), cut after 0.33 s; before it a "
+                      "0.2 s move from the rest pose 10 mm below home",
         "max_cycles": MAX_CYCLES,
         "moments_sync": list(MOMENTS),
         "settle_s": SETTLE_S,
         "baseline": {"exit_code": base["exit_code"], "plant_cycles": base["run_plant_cycles"],
-                     "repeatable": repeat,
+                     "repeat_max_diff_mm": repeat_mm,
                      "max_beyond_soft_m": float(max(0.0, base["soft"][0]
                                                     - np.min(base["plant_legs"]),
                                                     np.max(base["plant_legs"])

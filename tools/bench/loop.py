@@ -1,0 +1,316 @@
+#!/usr/bin/env python3
+"""Real-time runs of the controller process against the virtual rig: SYNC lateness, late cycles,
+controller CPU; the rig in the master's process and the rig as a second process.
+
+    .venv/bin/python tools/bench/loop.py [--seconds 60] [--only inprocess|two_process]
+                                         [--keep DIR] [--rig-cpu auto|none|N] [--rig-fifo PRIO]
+
+Prints one JSON object. Both cases run the paper's roll motion (7 deg, 0.3 Hz, as
+config/trajectories/roll.yaml, with enough periods) with RJTSC in real time at ``run.period_s``
+(1.57 ms) for ``--seconds`` of loop time (``--cycles``), one after the other, each as
+subprocesses exactly as a user starts them:
+
+- ``inprocess``: ``stewart-hil sim --realtime``: the rig in the master's process on python-can's
+  ``virtual`` interface (one GIL for master, drives and plant).
+- ``two_process``: ``stewart-hil rig --interface udp_loopback --channel B>A`` and
+  ``stewart-hil run --realtime --interface udp_loopback --channel A>B``: the rig as a second
+  process over the project's loopback UDP interface (stewart_hil/transport/udp.py; why that
+  interface: ``two_process.interface_why`` and docs/runtime.md). The rig process is pinned to a
+  CPU other than the master's control thread (``--rig-cpu auto``) and runs under normal
+  scheduling unless ``--rig-fifo PRIO`` is given; both are reported.
+
+The figures come from each run's own ``run.json`` (``timing``): ``late_fraction`` is the share
+of cycles whose SYNC went out later than ``run.late_fraction`` of the period after its deadline,
+``lateness_*_us`` that lateness's p50/p99/max, ``controller_cpu_us`` the mean time of the control
+law's ``update`` per cycle (``compute_us``; wall time around the call under SCHED_FIFO, so CPU
+time unless the thread was preempted; p50/p99 next to it). ``master_process_cpu_us_per_cycle``
+is the whole master process's CPU (every thread: the loop, FK, safety, record, CAN log writer,
+heartbeat; and in ``inprocess`` also the rig's drives and plant) per cycle, from
+``/proc/PID/stat`` sampled over the steady part of the run (from 1 s after the drives are enabled
+to 1 s before the end), divided by the cycles of that window (window / period).
+``rig_process_cpu_us_per_cycle`` likewise for the rig process. ``realtime`` is what the run
+applied (run.json ``realtime``).
+
+The machine is shared: ``load_before`` is the 1-minute load average before each case. The goal on
+an idle 2-core machine: no SYNC later than half a period in 60 s, p99 lateness <= 200 us,
+controller CPU <= 300 us per cycle.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT))
+
+from stewart_hil.config import load_config  # noqa: E402
+
+EXE = Path(sys.executable).with_name("stewart-hil")
+INTERFACE = "udp_loopback"
+INTERFACE_WHY = (
+    "the project's own python-can interface (stewart_hil.transport.udp): unicast UDP between "
+    "two endpoints bound to 127.0.0.1, one CAN frame per datagram, blocking select (no busy "
+    "wait), refuses non-loopback addresses, counts lost datagrams by sequence number. Measured "
+    "alternatives (design notes 2): python-can-remote (TCP server, 380/864 us ping-pong, slow "
+    "with many processes, listens on 0.0.0.0 unless -H), udp_multicast (cannot bind to lo, only "
+    "in a private netns, dropped 24-34 % of frames under load), can-cannelloni (a young 0.1.0 "
+    "plugin, an extra dependency for the same datagram idea). Not a CAN bus: no arbitration, "
+    "no ACK, no error frames.")
+ENABLED_LINE = "operation enabled"
+TICK = os.sysconf("SC_CLK_TCK")
+
+
+def free_ports(n: int) -> list[int]:
+    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(n)]
+    try:
+        for s in socks:
+            s.bind(("127.0.0.1", 0))
+        return [s.getsockname()[1] for s in socks]
+    finally:
+        for s in socks:
+            s.close()
+
+
+def proc_cpu_s(pid: int) -> float | None:
+    """utime + stime of every thread of ``pid`` (seconds), None once it is gone."""
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            fields = fh.read().rsplit(")", 1)[1].split()
+    except OSError:
+        return None
+    return (int(fields[11]) + int(fields[12])) / TICK
+
+
+def write_trajectory(path: Path, seconds: float, cfg: Any) -> None:
+    """roll.yaml's motion with enough periods to outlast the run."""
+    freq = 0.3
+    periods = int(math.ceil((seconds + float(cfg["run"]["move_to_start_s"])) * freq)) + 2
+    path.write_text(
+        "# tools/bench/loop.py: config/trajectories/roll.yaml with enough periods\n"
+        "trajectory:\n"
+        f"  description: \"roll 7.0 deg / {freq} Hz, {periods} periods (bench)\"\n"
+        f"  periods: {periods}\n"
+        "  sines:\n"
+        f"    - {{dof: roll, amplitude: 7.0, frequency_hz: {freq}}}\n")
+
+
+class Sampler:
+    """CPU of processes sampled while the master runs; the window starts 1 s after the master
+    printed that the drives are enabled."""
+
+    def __init__(self, log: Path, pids: dict[str, int]) -> None:
+        self.log = log
+        self.pids = pids
+        self.samples: list[tuple[float, dict[str, float | None]]] = []
+        self.t_enabled: float | None = None
+        self.t_stopped: float | None = None      # a safe stop ended the loop early
+
+    def poll(self) -> None:
+        now = time.monotonic()
+        self.samples.append((now, {k: proc_cpu_s(p) for k, p in self.pids.items()}))
+        if self.t_enabled is None or self.t_stopped is None:
+            try:
+                text = self.log.read_text(errors="replace")
+            except OSError:
+                return
+            if self.t_enabled is None and ENABLED_LINE in text:
+                self.t_enabled = now
+            if self.t_stopped is None and "SAFE STOP" in text:
+                self.t_stopped = now
+
+    def per_cycle_us(self, name: str, seconds: float, period: float) -> float | None:
+        if self.t_enabled is None:
+            return None
+        t0, t1 = self.t_enabled + 1.0, self.t_enabled + seconds - 1.0
+        if self.t_stopped is not None:
+            t1 = min(t1, self.t_stopped - 0.2)
+        inside = [(t, c[name]) for t, c in self.samples
+                  if t0 <= t <= t1 and c.get(name) is not None]
+        if len(inside) < 2 or inside[-1][0] - inside[0][0] < 2.0:
+            return None
+        (ta, ca), (tb, cb) = inside[0], inside[-1]
+        return (cb - ca) / ((tb - ta) / period) * 1e6  # type: ignore[operator]
+
+
+def run_case(name: str, master_cmd: list[str], out: Path, seconds: float, period: float,
+             rig_cmd: list[str] | None, rig_pre: Any, timeout: float,
+             master_pre: Any = None) -> dict[str, Any]:
+    env = dict(os.environ, PYTHONUNBUFFERED="1", MPLBACKEND="Agg")
+    res: dict[str, Any] = {"load_before": round(os.getloadavg()[0], 2)}
+    rig = None
+    rig_log = out / f"{name}-rig.log"
+    if rig_cmd is not None:
+        with open(rig_log, "w") as fh:
+            rig = subprocess.Popen(rig_cmd, stdout=fh, stderr=subprocess.STDOUT, env=env,
+                                   cwd=ROOT, preexec_fn=rig_pre)
+        deadline = time.monotonic() + 60
+        while "drive(s)" not in rig_log.read_text(errors="replace"):
+            if rig.poll() is not None or time.monotonic() > deadline:
+                raise SystemExit(f"{name}: the rig did not start: {rig_log.read_text()[-500:]}")
+            time.sleep(0.1)
+    log = out / f"{name}-master.log"
+    with open(log, "w") as fh:
+        master = subprocess.Popen(master_cmd, stdout=fh, stderr=subprocess.STDOUT, env=env,
+                                  cwd=ROOT, preexec_fn=master_pre)
+    pids = {"master": master.pid}
+    if rig is not None:
+        pids["rig"] = rig.pid
+    sampler = Sampler(log, pids)
+    t_end = time.monotonic() + timeout
+    try:
+        while master.poll() is None:
+            if time.monotonic() > t_end:
+                master.send_signal(signal.SIGTERM)
+                res["timed_out"] = True
+                master.wait(60)
+                break
+            sampler.poll()
+            time.sleep(0.2)
+    finally:
+        if master.poll() is None:
+            master.kill()
+            master.wait()
+        if rig is not None:
+            rig.send_signal(signal.SIGTERM)
+            try:
+                res["rig_exit_code"] = rig.wait(30)
+            except subprocess.TimeoutExpired:
+                rig.kill()
+                res["rig_exit_code"] = rig.wait()
+    res["exit_code"] = master.returncode
+    run_dir = out / name
+    try:
+        summary = json.loads((run_dir / "run.json").read_text())
+    except (OSError, ValueError) as exc:
+        res["error"] = f"no run.json: {exc}; log tail: {log.read_text()[-800:]}"
+        return res
+    tm = summary["timing"]
+    n = int(tm["cycles"])
+    lat, comp = tm["lateness_us"], tm["compute_us"]
+    res.update({
+        "late_fraction": (tm["late_cycles"] / n) if n else None,
+        "late_cycles": tm["late_cycles"],
+        "late_limit_us": tm["late_limit_us"],
+        "lateness_p50_us": lat["p50"],
+        "lateness_p99_us": lat["p99"],
+        "lateness_max_us": lat["max"],
+        "controller_cpu_us": comp["mean"],
+        "controller_cpu_p50_us": comp["p50"],
+        "controller_cpu_p99_us": comp["p99"],
+        "controller_cpu_max_us": comp["max"],
+        "master_process_cpu_us_per_cycle": sampler.per_cycle_us("master", seconds, period),
+        "cycles": n,
+        "overruns": tm["overruns"],
+        "tpdo_latency_p50_us": tm["tpdo_latency_us"]["p50"],
+        "tpdo_latency_p99_us": tm["tpdo_latency_us"]["p99"],
+        "cycle_p99_us": tm["cycle_us"]["p99"],
+        "stop_reason": summary.get("stop_reason"),
+        "safe_stop": summary.get("safe_stop"),
+        "cycles_with_stale_tpdo": summary.get("safety", {}).get("cycles_with_stale_tpdo"),
+        "drives_disabled": summary.get("safety", {}).get("drives_disabled"),
+        "realtime": {k: v.get("applied") for k, v in summary.get("realtime", {}).items()},
+        "realtime_detail": {k: v.get("detail") for k, v in summary.get("realtime", {}).items()},
+    })
+    if rig is not None:
+        res["rig_process_cpu_us_per_cycle"] = sampler.per_cycle_us("rig", seconds, period)
+    res = {k: (round(v, 3) if isinstance(v, float) else v) for k, v in res.items()}
+    return res
+
+
+def preexec(cpu: int | None, fifo: int | None):  # -> callable for Popen, or None
+    if cpu is None and fifo is None:
+        return None
+
+    def pre() -> None:
+        if cpu is not None:
+            os.sched_setaffinity(0, {cpu})
+        if fifo is not None:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(fifo))
+    return pre
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=60.0, help="loop time per case (60)")
+    ap.add_argument("--only", choices=("inprocess", "two_process"))
+    ap.add_argument("--keep", metavar="DIR", help="keep the run directories and logs here")
+    ap.add_argument("--rig-cpu", default="auto",
+                    help="pin the rig process to this CPU; auto: one not in "
+                         "run.realtime.cpu_affinity; none: not pinned")
+    ap.add_argument("--rig-fifo", type=int, metavar="PRIO",
+                    help="run the rig process under SCHED_FIFO at PRIO (default: normal)")
+    ap.add_argument("--master-fifo", type=int, metavar="PRIO",
+                    help="start the master process under SCHED_FIFO at PRIO, so that every "
+                         "thread it starts inherits it (the control thread then sets "
+                         "run.realtime.sched_fifo_priority itself); default: normal")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="extra configuration override for both processes")
+    args = ap.parse_args()
+    cfg = load_config(sets=args.set)
+    period = float(cfg["run"]["period_s"])
+    cycles = int(round(args.seconds / period))
+    master_cpus = set(cfg["run"]["realtime"]["cpu_affinity"])
+    avail = sorted(os.sched_getaffinity(0))
+    if args.rig_cpu == "auto":
+        others = [c for c in avail if c not in master_cpus]
+        rig_cpu = others[0] if others else None
+    elif args.rig_cpu == "none":
+        rig_cpu = None
+    else:
+        rig_cpu = int(args.rig_cpu)
+    timeout = args.seconds * 3 + 120
+    sets: list[str] = []
+    for s in args.set:
+        sets += ["--set", s]
+    result: dict[str, Any] = {
+        "seconds": args.seconds, "period_s": period, "cycles_requested": cycles,
+        "trajectory": "roll 7 deg / 0.3 Hz (config/trajectories/roll.yaml, more periods)",
+        "controller": "RJTSC", "cpus": os.cpu_count(), "python": sys.version.split()[0],
+        "goals": {"late_cycles": 0, "lateness_p99_us": 200, "controller_cpu_us": 300},
+    }
+    with tempfile.TemporaryDirectory(prefix="bench-loop-") as tmp:
+        out = Path(args.keep) if args.keep else Path(tmp)
+        out.mkdir(parents=True, exist_ok=True)
+        traj = out / "roll-long.yaml"
+        write_trajectory(traj, args.seconds, cfg)
+        common = ["--trajectory", str(traj), "--controller", "RJTSC", "--realtime",
+                  "--cycles", str(cycles), "--no-live", *sets]
+        if args.only in (None, "inprocess"):
+            result["inprocess"] = run_case(
+                "inprocess", [str(EXE), "sim", *common, "--out", str(out / "inprocess")],
+                out, args.seconds, period, None, None, timeout,
+                preexec(None, args.master_fifo))
+            result["inprocess"]["interface"] = "virtual (python-can, one process)"
+            result["inprocess"]["master_process"] = {"sched_fifo": args.master_fifo}
+        if args.only in (None, "two_process"):
+            a, b = free_ports(2)
+            rig_cmd = [str(EXE), "rig", "--interface", INTERFACE,
+                       "--channel", f"127.0.0.1:{b}>127.0.0.1:{a}", *sets]
+            master_cmd = [str(EXE), "run", *common, "--interface", INTERFACE,
+                          "--channel", f"127.0.0.1:{a}>127.0.0.1:{b}",
+                          "--out", str(out / "two_process")]
+            r = run_case("two_process", master_cmd, out, args.seconds, period, rig_cmd,
+                         preexec(rig_cpu, args.rig_fifo), timeout,
+                         preexec(None, args.master_fifo))
+            r["interface"] = INTERFACE
+            r["interface_why"] = INTERFACE_WHY
+            r["rig_process"] = {"cpu_affinity": rig_cpu, "sched_fifo": args.rig_fifo}
+            r["master_process"] = {"sched_fifo": args.master_fifo}
+            result["two_process"] = r
+    print(json.dumps(result))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
