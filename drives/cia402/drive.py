@@ -633,7 +633,10 @@ class Drive:
         node = (raw >> 16) & 0x7F
         ms = raw & 0xFFFF
         self._consumer_id = node if node and ms else 0
-        self._consumer_s = ms * 1e-3
+        # In lockstep the rig's time moves only on SYNC and every watchdog is a wall-clock one:
+        # the consumer then waits at least drive.lockstep_timeout_s, so that a loaded machine
+        # (a starved heartbeat thread) cannot fault a deterministic run.
+        self._consumer_s = max(ms * 1e-3, self.lockstep_timeout_s if self.lockstep else 0.0)
         self._hb_master_last = None
 
     @property

@@ -33,14 +33,6 @@ def simulate(cfg: "Config", opts: RunOptions, *, echo: Callable[[str], None] = p
     from drives.rig import Rig
 
     cfg = sim_config(cfg)
-    if opts.lockstep:
-        # Lockstep: the rig's time moves only on SYNC, so its watchdogs run on the wall clock
-        # with the lockstep timeout; the heartbeat consumer gets at least as long, so that a
-        # loaded machine cannot fault a deterministic run (a campaign may set it shorter).
-        d = cfg["drive"]
-        hb = max(int(d["heartbeat_consumer_ms"]), int(d["lockstep_timeout_s"] * 1000))
-        if hb != d["heartbeat_consumer_ms"]:
-            cfg = cfg.with_overrides([f"drive.heartbeat_consumer_ms={hb}"])
     channel = cfg["can"]["channel"]
     with can.Bus(interface="virtual", channel=channel) as rig_bus, \
             can.Bus(interface="virtual", channel=channel) as master_bus:
