@@ -27,22 +27,22 @@ control:
     kv: [0.1, 0.1, 0.1, 0.1, 0.1, 0.1]        # N s/mm
     s1: [10.0, 10.0, 10.0, 10.0, 10.0, 10.0]  # 1/s
     eps1: 2.0                     # N m/s (robust_length_m)
-    rho0_n: 140.0                 # rho_1 = rho0 + rho_e ||e||: 1.5 x the 92 N derived (docs/control.md)
+    rho0_n: 180.0                 # rho_1 = rho0 + rho_e ||e||: 2 x the 92 N derived (docs/control.md)
     rho_e_n_per_m: 100000.0       # the Coulomb sign mismatch of a lagging leg, 2 Fc at ||e|| = 2 mm
     load_estimate: applied        # applied: F_L = u - u_f_hat | model: eq. (19) on the nominal model
     load_filter_s: 0.05           # first-order low-pass of the applied-force load estimate
     load_min_speed_mps: 0.002     # hold the applied-force estimate while |y_dot_d| is below this
     pull_rate_per_s: 20.0         # projection branch 3: eps Gamma a = pull_rate (P(theta) - theta)
-    layer_gain_fraction: 0.8      # eps_eff = max(eps1, rho^2 / (fraction x sampled-loop limit))
+    layer_gain_fraction: 1.4      # eps_eff = max(eps1, rho^2 / (fraction x sampled-loop limit))
   rjsc:
     kp: [1.5, 1.5, 1.5, 1.5, 1.5, 1.5]        # N/mm
     kv: [0.1, 0.1, 0.1, 0.1, 0.1, 0.1]        # N s/mm
     s1: [10.0, 10.0, 10.0, 10.0, 10.0, 10.0]  # 1/s
     eps1: 2.0                     # N m/s
-    rho0_n: 265.0                 # RJTSC's 140 + 125 N: gravity and dynamics inside the bound
+    rho0_n: 265.0                 # 1.5 x 92 + 125 N: gravity and dynamics inside the bound
     rho_e_n_per_m: 100000.0
     actuator_inertia: true        # include the cylinder's own reflected rotor inertia m_a y_ddot_r
-    layer_gain_fraction: 0.8
+    layer_gain_fraction: 1.4
   pid:
     kp: [100.0, 100.0, 100.0, 100.0, 100.0, 100.0]  # N/mm
     ki: [10.0, 10.0, 10.0, 10.0, 10.0, 10.0]        # N/(mm s)

@@ -167,8 +167,6 @@ def cmd_sim(args: argparse.Namespace) -> int:
 
     cfg = load(args)
     opts = _run_opts(args, lockstep_default=True)
-    # the rig's SYNC watchdog matches the run: wall-clock drive.lockstep_timeout_s in lockstep
-    cfg = cfg.with_overrides([f"run.lockstep={'true' if opts.lockstep else 'false'}"])
     _check_eds(cfg)
     bus_wrap, rig_hook, wrappers = _sim_faults(cfg, args, opts)
     try:

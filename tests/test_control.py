@@ -35,6 +35,7 @@ from stewart_hil.trajectory import Table, hold, tabulate
 
 T = 0.00157
 BW = 150.0          # control.velocity_filter.bandwidth_hz (default)
+FRACTION = 1.4      # control.rjtsc/rjsc.layer_gain_fraction (default)
 
 
 @pytest.fixture(scope="module")
@@ -75,6 +76,8 @@ def alpha_beta_first_velocity(bw_hz: float, delta: np.ndarray) -> np.ndarray:
 
 def test_defaults_assumed_here(cfg):
     assert cfg["control"]["velocity_filter"] == {"kind": "alpha_beta", "bandwidth_hz": BW}
+    assert cfg["control"]["rjtsc"]["layer_gain_fraction"] == FRACTION
+    assert cfg["control"]["rjsc"]["layer_gain_fraction"] == FRACTION
     assert cfg["run"]["period_s"] == T
 
 
@@ -203,11 +206,11 @@ def test_rjtsc_u1_and_u2_by_hand(cfg, model):
     u1 = (tab.M0[0] @ (tab.y_d_ddot[0] - S1 * ed) + tab.C0[0] @ (tab.y_d_dot[0] - S1 * e)
           + tab.G0[0] + sg * fc0 + vf * 142.8 - Kp * e - Kv * ed)
     s = ed + S1 * e
-    rho = 140.0 + 1e5 * np.linalg.norm(e)
+    rho = 180.0 + 1e5 * np.linalg.norm(e)
     w1 = s * rho
-    # the boundary layer: eps_1 = 2, widened where rho^2 / eps_1 exceeds 0.8 x the sampled limit
+    # the boundary layer: eps_1 = 2, widened where rho^2 / eps_1 exceeds FRACTION x the limit
     d_lim = gain_limit(ctrl.ctx.mode_mass_kg, T, "alpha_beta", BW, 10.0, 1500.0, 100.0, 1)
-    eps = max(2.0, rho * rho / (0.8 * d_lim))
+    eps = max(2.0, rho * rho / (FRACTION * d_lim))
     assert np.linalg.norm(w1) < eps            # inside the boundary layer here
     u2 = -w1 * rho / eps
     rec = ctrl.record()
@@ -227,8 +230,9 @@ def test_rjtsc_u2_outside_the_boundary_layer(cfg, model):
     e = y - tab.y_d[0]
     ed = alpha_beta_first_velocity(BW, e) - tab.y_d_dot[0]
     s = ed + 10.0 * e
-    rho = 140.0 + 1e5 * np.linalg.norm(e)
-    assert np.linalg.norm(s * rho) >= rho * rho / 10000.0
+    rho = 180.0 + 1e5 * np.linalg.norm(e)
+    d_lim = gain_limit(ctrl.ctx.mode_mass_kg, T, "alpha_beta", BW, 10.0, 1500.0, 100.0, 1)
+    assert np.linalg.norm(s * rho) >= max(2.0, rho * rho / (FRACTION * d_lim))
     assert np.allclose(rec["u2"], -s / np.linalg.norm(s) * rho)
     assert np.linalg.norm(rec["u2"]) == pytest.approx(rho)
 
@@ -290,9 +294,9 @@ def test_rjsc_by_hand(cfg, model):
     rho = 265.0 + 1e5 * np.linalg.norm(e)
     rec = ctrl.record()
     assert np.allclose(rec["u1"], u1)
-    # rho^2 / eps_1 = 35000 N s/m is beyond 0.8 x the sampled-loop limit: the layer widens
+    # rho^2 / eps_1 = 35000 N s/m is beyond 1.4 x the sampled-loop limit: the layer widens
     d_lim = gain_limit(ctrl.ctx.mode_mass_kg, T, "alpha_beta", BW, 10.0, 1500.0, 100.0, 1)
-    eps = rho * rho / (0.8 * d_lim)
+    eps = rho * rho / (FRACTION * d_lim)
     assert eps > 2.0 and float(rec["eps_eff"]) == pytest.approx(eps)
     assert np.allclose(rec["u2"], -s * rho * rho / eps)
     # no nominal gravity, no M0/C0: a table with other M0, C0, G0 gives the same u1

@@ -54,8 +54,9 @@ def test_practical_stability_v1_decreases_outside_the_ball_and_z_ends_inside(cfg
     rho_1 = rho0 (no rho_e, so the robust term never reaches the force limit: saturation lies
     outside the theorem). The platform starts 35 mm below home, the desired motion holds home:
     ||z|| = ||[e, e_dot]|| starts outside the ball R_z = sqrt(eps_1 / (4 eta_1)). Along the
-    sampled run the Lyapunov function V1 of eq. (28) (the true friction held constant, as the theorem
-    assumes) never increases while ||z|| > R_z, and z ends inside the ball and stays there."""
+    sampled run the Lyapunov function V1 of eq. (28) (the true friction held constant, as the
+    theorem assumes) decreases at every sample where ||z|| > 2 R_z, and z ends inside the ball
+    and stays there."""
     c = load_config(sets=["control.friction.velocity=measured",
                           "control.rjtsc.rho_e_n_per_m=0.0"])
     ctrl = make_controller("RJTSC", c)

@@ -50,9 +50,6 @@ CASES = [
           "safe_stop"),
     F.Job("kill_rig", "rig thread ends", f"kill_rig:at={AT}", "rig", 1, AT, "safe_stop"),
 ]
-EXPECTED_STOP = {"drop": "stale", "delay": "stale", "busoff": "stale", "silent": "stale",
-                 "emcy": "drive_emcy", "kill_rig": "stale",
-                 "corrupt": ("leg_rate", "soft_limit", "fk")}
 
 
 @pytest.fixture(autouse=True)
@@ -93,8 +90,7 @@ def test_campaign_goals(job, work, baseline, cfg):
     elif job.expect == "safe_stop":
         assert r["safe_stop"] is not None and r["exit_code"] == 1, desc
     if r["safe_stop"] is not None:
-        want = EXPECTED_STOP[job.kind]
-        assert r["safe_stop"] in (want if isinstance(want, tuple) else (want,)), desc
+        assert r["safe_stop"] in F.EXPECTED_STOP[job.kind], desc
         assert r["cycles_to_safe"] is not None, desc
         limit = 10
         if job.kind == "busoff":

@@ -160,6 +160,13 @@ def test_after_a_stale_sample_the_rate_limit_covers_every_cycle_missed(cfg):
     assert check(mon, meas(y=y, ages=(0, 0, 2, 0, 0, 0))) is None
     y[2] += 2.9 * step                                                # 3 cycles of motion
     assert check(mon, meas(y=y)) is None
+    # for can.stale_cycles cycles after a stale sample, one cycle more (a late frame counts in
+    # the cycle it arrives: the samples after it may be shifted by one)
+    y[2] += 1.9 * step
+    assert check(mon, meas(y=y)) is None
+    for _ in range(cfg["can"]["stale_cycles"] - 1):
+        y[2] += 0.5 * step
+        assert check(mon, meas(y=y)) is None
     y[2] += 1.1 * step                                                # then one cycle again
     stop = check(mon, meas(y=y))
     assert stop is not None and stop.kind == "leg_rate" and stop.legs == [3]

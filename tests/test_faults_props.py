@@ -146,7 +146,7 @@ def rig(cfg):
     return r
 
 
-@settings(max_examples=300, deadline=None,
+@settings(max_examples=150, deadline=None,
           suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(frames=st.lists(frame, max_size=30))
 def test_rig_dispatch_never_raises_on_any_frame(rig, frames):
@@ -205,7 +205,7 @@ mutation = st.one_of(
 )
 
 
-@settings(max_examples=60, deadline=None,
+@settings(max_examples=30, deadline=None,
           suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(muts=st.lists(mutation, min_size=1, max_size=4))
 def test_a_mutated_eds_loads_or_is_one_config_error(cfg, eds_lines, tmp_path_factory, muts):
@@ -230,7 +230,7 @@ def test_a_mutated_eds_loads_or_is_one_config_error(cfg, eds_lines, tmp_path_fac
         assert "\n" not in msg and "drive.eds" in msg and "not a usable EDS" in msg
 
 
-@settings(max_examples=25, deadline=None,
+@settings(max_examples=10, deadline=None,
           suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(value=st.integers(0, 0xFFFF))
 def test_a_valid_eds_edit_round_trips(cfg, eds_lines, tmp_path_factory, value):

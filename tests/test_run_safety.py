@@ -21,8 +21,7 @@ from stewart_hil.runtime.loop import PHASES, RunOptions
 from stewart_hil.runtime.safety import rig_fault_hook
 from stewart_hil.runtime.sim import simulate
 
-SETS = ["run.lockstep=true", "run.move_to_start_s=0.5", "run.stop_ramp_s=0.2",
-        "drive.heartbeat_consumer_ms=2000"]
+SETS = ["run.lockstep=true", "run.move_to_start_s=0.5", "run.stop_ramp_s=0.2"]
 TRAJ = """\
 trajectory:
   periods: 1
@@ -292,11 +291,14 @@ def test_master_death_leaves_the_drives_to_time_out(cfg, tmp_path):
         hw.configure()
         hw.begin_cyclic()
         hw.request_enable()
-        for _ in range(40):
+        for k in range(2000):
             hw.sync()
             hw.wait_tpdos(1.0)
             hw.read()
             hw.write(np.zeros(6))
+            if hw.state.value == "active" and k > 20:
+                break
+        assert hw.state.value == "active", hw.fault_reason
         assert all(d.state is cia402.State.OPERATION_ENABLED for d in rig.drives)
         # death: the heartbeat thread and every send stop at once; nothing is disabled
         hw.link.stop_heartbeat()
@@ -308,7 +310,33 @@ def test_master_death_leaves_the_drives_to_time_out(cfg, tmp_path):
                 d.state is cia402.State.FAULT for d in rig.drives):
             time.sleep(0.02)
         codes = {d.error_code for d in rig.drives}
-        assert all(d.state is cia402.State.FAULT for d in rig.drives)
+        desc = [(d.node_id, d.state.name, hex(d.error_code)) for d in rig.drives]
+        assert all(d.state is cia402.State.FAULT for d in rig.drives), desc
         assert all(d.torque_nm == 0.0 for d in rig.drives)
-        assert codes <= {cia402.EMCY_HEARTBEAT, cia402.EMCY_SYNC_TIMEOUT}
+        assert codes <= {cia402.EMCY_HEARTBEAT, cia402.EMCY_SYNC_TIMEOUT}, desc
         hw.close()
+
+
+def test_run_command_injects_faults_on_the_bus_it_opens(tmp_path, traj, capsys):
+    """`stewart-hil run --faults ...` against a rig on the same virtual channel: the master's own
+    bus is wrapped, the fault is tolerated and flagged, logged in run.json."""
+    import can
+
+    from drives.rig import Rig
+    from stewart_hil.cli import main
+
+    ch = f"run-cmd-{time.monotonic_ns()}"
+    cfg = load_config(None, SETS + ["can.interface=virtual", f"can.channel={ch}"])
+    with can.Bus(interface="virtual", channel=ch) as rb, Rig(cfg, rb, lockstep=True):
+        code = main(["run", "--interface", "virtual", "--channel", ch, "--trajectory", traj,
+                     "--lockstep", "--cycles", "200", "--out", str(tmp_path / "r"), "--no-live",
+                     "--faults", "drop:ids=0x186,dir=rx,count=1,at=120",
+                     *sum((["--set", s] for s in SETS), [])])
+    out = capsys.readouterr().out
+    assert code == 0, out
+    rj = json.loads((tmp_path / "r" / "run.json").read_text())
+    ev = rj["faults_injected"]["master"]
+    assert len(ev) == 1 and ev[0]["kind"] == "drop" and ev[0]["cycle"] == 120
+    data = np.atleast_1d(np.genfromtxt(tmp_path / "r" / "run.csv", delimiter=",", names=True))
+    assert data["age5"][np.flatnonzero(data["sync"] == 120)[0]] == 1
+    assert_complete(rj, data)

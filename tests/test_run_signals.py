@@ -21,7 +21,7 @@ OFF = {"SWITCH_ON_DISABLED", "READY_TO_SWITCH_ON", "SWITCHED_ON"}
 def test_sigterm_mid_run_leaves_a_complete_record_and_disabled_drives(tmp_path):
     out = tmp_path / "run"
     exe = [sys.executable, "-m", "stewart_hil.cli", "sim", "--out", str(out), "--no-live",
-           "--set", "drive.heartbeat_consumer_ms=2000"]
+           "--set", "run.stop_ramp_s=0.2"]
     env = dict(os.environ, MPLBACKEND="Agg")
     p = subprocess.Popen(exe, cwd=tmp_path, env=env, stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True)

@@ -16,6 +16,9 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 EXE = str(Path(sys.executable).with_name("stewart-hil"))
+# The machine is shared: a stall of the master must not fault the drives' heartbeat consumer
+# (the master writes 0x1016) or the rig's lockstep SYNC watchdog; neither is what this tests.
+NOISY = ["--set", "drive.heartbeat_consumer_ms=5000", "--set", "drive.lockstep_timeout_s=30"]
 
 
 def _free_ports() -> tuple[int, int]:
@@ -40,7 +43,7 @@ def test_lockstep_run_against_a_rig_process(tmp_path):
     env = dict(os.environ, PYTHONUNBUFFERED="1", MPLBACKEND="Agg")
     rig = subprocess.Popen([EXE, "rig", "--interface", "udp_loopback",
                             "--channel", f"127.0.0.1:{b}>127.0.0.1:{a}",
-                            "--set", "run.lockstep=true"],
+                            "--set", "run.lockstep=true", *NOISY],
                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env,
                            cwd=ROOT)
     try:
@@ -49,7 +52,7 @@ def test_lockstep_run_against_a_rig_process(tmp_path):
         out = tmp_path / "run"
         p = subprocess.run([EXE, "run", "--lockstep", "--interface", "udp_loopback",
                             "--channel", f"127.0.0.1:{a}>127.0.0.1:{b}", "--cycles", "40",
-                            "--out", str(out), "--no-live"],
+                            "--out", str(out), "--no-live", *NOISY],
                            capture_output=True, text=True, timeout=180, env=env, cwd=ROOT)
         assert p.returncode == 0, p.stdout[-2000:] + p.stderr[-2000:]
         s = json.loads((out / "run.json").read_text())

@@ -188,10 +188,10 @@ class _Robust(Controller):
         self.inv_robust = 1.0 / ctx.robust_length_m
         self._c = np.zeros(6)
         # the sampled-loop limit of the layer gain rho^2 / eps (in robust units)
+        legs = {(float(a), float(b), float(c)) for a, b, c in zip(self.s1, self.kp, self.kv)}
         self.d_limit_si = min(gain_limit(ctx.mode_mass_kg, ctx.period_s, ctx.filter_kind,
-                                         ctx.filter_bandwidth_hz, float(s1), float(kp),
-                                         float(kv), ctx.delay_cycles)
-                              for s1, kp, kv in zip(self.s1, self.kp, self.kv))
+                                         ctx.filter_bandwidth_hz, s1, kp, kv, ctx.delay_cycles)
+                              for s1, kp, kv in sorted(legs))
         f = st.layer_gain_fraction
         # rho^2 / eps_eff <= f D_limit (SI); eps in N x robust unit / s: D_si = rho^2/(eps u_r)
         self.inv_d_cap = 1.0 / (f * self.d_limit_si * ctx.robust_length_m) if f > 0 else 0.0

@@ -354,33 +354,24 @@ def _wait_tpdos(hw: Any, lockstep: bool, wait_rt: float, first_s: float, gap_s: 
     that many are in. True when every synchronous TPDO of this cycle is in."""
     if not lockstep:
         return bool(hw.wait_tpdos(wait_rt))
-    # TPDOs of this cycle so far (DriveInterface keeps the count; no public accessor yet)
-    fresh = lambda: hw._fresh  # noqa: E731
-    perf = time.perf_counter
-    seen = fresh()
-    last = perf()
     slice_s = min(gap_s, 0.002)
-    if expect is None:
-        while True:
-            if hw.wait_tpdos(slice_s):
-                return True
-            now = perf()
-            n = fresh()
-            if n != seen:
-                seen, last = n, now
-                continue
-            if (seen > 0 and now - last >= gap_s) or now - t_sync >= first_s:
-                return False
-    while seen < expect:
+    if hw.wait_tpdos(slice_s):          # the usual case: all in within the first slice
+        return True
+    # hw._fresh: the TPDOs of this cycle so far (DriveInterface has no public accessor yet)
+    perf = time.perf_counter
+    seen = hw._fresh
+    last = perf()
+    while True:
+        if expect is not None and seen >= expect:
+            return False                # every leg that still answers is in
         if hw.wait_tpdos(slice_s):
             return True
         now = perf()
-        n = fresh()
+        n = hw._fresh
         if n != seen:
             seen, last = n, now
         elif (seen > 0 and now - last >= gap_s) or now - t_sync >= first_s:
             return False
-    return False
 
 
 def _pre_cycles(hw: Any, opts: RunOptions, timeout_s: float) -> np.ndarray:

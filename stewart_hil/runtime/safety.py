@@ -195,6 +195,11 @@ class SafetyMonitor:
         self._not_sent_reason = not_sent_reason or (lambda: "")
         self._y_prev = np.full(n, np.nan)     # each leg's last fresh sample ...
         self._gap = np.zeros(n)               # ... and the cycles since it
+        # cycles since a leg was last stale: a late frame counts in the cycle it arrives, so
+        # the samples after a stale one may be shifted by a cycle (one cycle more allowed)
+        self._since_stale = np.full(n, 1e9)
+        self._slack = np.zeros(n)
+        self._stale_now = np.zeros(n, dtype=bool)
         self._dy = np.zeros(n)
         self._lim = np.zeros(n)
         self._fresh = np.zeros(n, dtype=bool)
@@ -211,6 +216,7 @@ class SafetyMonitor:
         """Start from the pre-cycle state (no leg-rate check against older values)."""
         self._y_prev[:] = y
         self._gap[:] = 0.0
+        self._since_stale[:] = 1e9
         self._have_prev = bool(np.isfinite(y).all())
         self._tx_errors = tx_errors
         self._bad_frames = bad_frames
@@ -271,11 +277,16 @@ class SafetyMonitor:
         fresh = self._fresh
         np.equal(m.age_cycles, 0, out=fresh)
         self._gap += 1.0
+        self._since_stale += 1.0
+        np.logical_not(fresh, out=self._stale_now)
+        np.copyto(self._since_stale, 0.0, where=self._stale_now)
         if stop is None and self._have_prev:
             dy = self._dy
             np.subtract(y, self._y_prev, out=dy)
             np.abs(dy, out=dy)
-            np.multiply(self._gap, self.max_step, out=self._lim)
+            np.less_equal(self._since_stale, float(self.stale_limit), out=self._over)
+            np.add(self._gap, self._over, out=self._slack)
+            np.multiply(self._slack, self.max_step, out=self._lim)
             over = self._over
             np.greater(dy, self._lim, out=over)            # NaN compares False: not here
             np.logical_and(over, fresh, out=over)

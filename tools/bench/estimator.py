@@ -1,0 +1,324 @@
+"""Friction-estimator benchmark: how fast the Coulomb estimates reach the rig's TRUE Coulomb
+friction, fast estimator (RJTSC, moving bounds) against the conservative one (RJSC, fixed bounds;
+PIDJSC optional). Prints ONE JSON object (docs/control.md, "Estimator benchmark").
+
+Two cases, each a real lockstep ``simulate()`` run over CAN against the in-process virtual rig:
+
+1. ``load_change``: a payload (default +100 kg at the platform's centre of mass) is put on the
+   rig's plant in the middle of the motion's evaluation window (``fault_hook`` at a chosen cycle,
+   under ``rig.lock``). The change of every leg's true Fc is reported (law at the loads before
+   and after, averaged over 1 s each side).
+2. ``initial_offset``: every friction estimate (Fc and Fv, all legs) starts 30 % above the rig's
+   true value at the start (Fc: the rig's law at the measured axial load when the controller is
+   reset; Fv: the rig's per-leg viscous coefficient). The run loop offers no setting for the
+   initial estimates, so this script wraps ``make_controller`` (as the loop imports it) and sets
+   ``controller.est`` right after ``reset``. +30 %, not -30 %: 30 % below the truth lies below the
+   outer bound Omega_max (94 N) and would be clipped by the estimator's reset.
+
+Truth: per cycle, in ``fault_hook`` (control thread, under ``rig.lock``), the plant's law
+``CylinderLaw.coulomb(|F_L|)`` at each leg's actual axial load (spread included), without the
+slow 2 % Coulomb noise (``truth: law``; ``--truth noisy`` multiplies the noise factor in), centred
+moving average over ``--truth-smooth-s`` to remove the cycle-to-cycle load ripple. Estimate: the
+controller's ``est.fc`` at the same hook (the estimate after the previous cycle's update).
+
+Convergence time: from the event (payload change, or the controller's reset for the offset case)
+to the first cycle after which |Fc_hat_i - Fc_i| <= 5 % Fc_i holds for every leg up to the end
+of the motion's evaluation window; null if it never holds to the end (with the final errors).
+
+    .venv/bin/python tools/bench/estimator.py                 # RJTSC vs RJSC, both cases
+    .venv/bin/python tools/bench/estimator.py --conservative PIDJSC
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import sys
+import tempfile
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT))
+
+BASE_SETS = ["run.lockstep=true"]
+
+
+def _run(controller: str, case: str, args_d: dict[str, Any]) -> dict[str, Any]:
+    """One lockstep run; returns the per-cycle series (lists) and the run's record columns."""
+    import stewart_hil.control.laws as laws
+    from stewart_hil.config import load_config
+    from stewart_hil.runtime.loop import RunOptions
+    from stewart_hil.runtime.sim import simulate
+
+    cfg = load_config(sets=BASE_SETS + list(args_d["set"]))
+    period = float(cfg["run"]["period_s"])
+    change_cycle = int(round(args_d["change_s"] / period))
+    box: dict[str, Any] = {"rig": None, "ctrl": None, "reset_cycle": None, "cycle": 0}
+    rows: list[tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
+    offset = float(args_d["offset"])
+
+    def rig_hook(rig: Any) -> None:
+        box["rig"] = rig
+
+    def truth() -> tuple[np.ndarray, np.ndarray]:
+        rig = box["rig"]
+        with rig.lock:
+            fl = rig.plant.axial_loads()
+            nf = rig.plant.noise_factors()
+        return fl, nf
+
+    orig_make = laws.make_controller
+
+    def make(name: str, c: Any, model: Any = None) -> Any:
+        ctrl = orig_make(name, c, model)
+        box["ctrl"] = ctrl
+        if case == "initial_offset":
+            orig_reset = ctrl.reset
+
+            def reset(table: Any = None, y0: Any = None) -> None:
+                orig_reset(table, y0)
+                fl, _ = truth()
+                law = box["rig"].plant.law
+                fc_true = law.coulomb(fl)
+                ctrl.est.fc[:] = (1.0 + offset) * fc_true
+                ctrl.est.fv[:] = (1.0 + offset) * law.viscous
+                box["fc_start"] = ctrl.est.fc.copy()
+                box["fc_true_start"] = fc_true
+                box["clipped"] = bool(np.any(ctrl.est.fc > ctrl.est.fc_hi_max)
+                                      or np.any(ctrl.est.fc < ctrl.est.fc_lo_max)
+                                      or np.any(ctrl.est.fv > ctrl.est.fv_hi))
+                box["reset_cycle"] = box["cycle"]
+            ctrl.reset = reset
+        return ctrl
+
+    def hook(cycle: int) -> None:
+        box["cycle"] = cycle
+        rig = box["rig"]
+        if case == "load_change" and cycle == change_cycle:
+            with rig.lock:
+                rig.plant.set_payload(float(args_d["payload_kg"]))
+        fl, nf = truth()
+        ctrl = box["ctrl"]
+        rows.append((cycle, ctrl.est.fc.copy(), ctrl.F_L_hat.copy(), fl, nf))
+
+    laws.make_controller = make
+    out = Path(args_d["out"]) / f"{case}-{controller}"
+    t0 = time.perf_counter()
+    try:
+        res = simulate(cfg, RunOptions(trajectory=args_d["trajectory"], controller=controller,
+                                       lockstep=True, out_dir=out, plots=False,
+                                       handle_signals=False, fault_hook=hook),
+                       echo=lambda s: None, rig_hook=rig_hook)
+    finally:
+        laws.make_controller = orig_make
+    wall = time.perf_counter() - t0
+    with open(out / "run.csv", newline="") as fh:
+        rd = csv.reader(fh)
+        head = next(rd)
+        data = np.array([[float(x) if x != "" else math.nan for x in r] for r in rd])
+    col = {c: i for i, c in enumerate(head)}
+    law = box["rig"].plant.law
+    return {
+        "exit_code": res.exit_code, "reason": res.summary.get("reason"), "wall_s": wall,
+        "period": period, "change_cycle": change_cycle,
+        "reset_cycle": box["reset_cycle"],
+        "fc_start": box.get("fc_start"), "fc_true_start": box.get("fc_true_start"),
+        "clipped": box.get("clipped"),
+        "hook_cycle": np.array([r[0] for r in rows]),
+        "fc_hat": np.array([r[1] for r in rows]), "fl_hat": np.array([r[2] for r in rows]),
+        "fl": np.array([r[3] for r in rows]), "noise": np.array([r[4] for r in rows]),
+        "law_offset": law.coulomb_offset, "law_slope": law.coulomb_slope,
+        "rec_cycle": data[:, col["cycle"]], "window": data[:, col["window"]],
+        "phase": data[:, col["phase"]],
+        "q_d": data[:, [col[f"q_d{i}"] for i in range(6)]],
+        "q": data[:, [col[f"q{i}"] for i in range(6)]],
+    }
+
+
+def _smooth(x: np.ndarray, n: int) -> np.ndarray:
+    if n <= 1:
+        return x
+    k = np.ones(n) / n
+    pad = np.pad(x, ((n // 2, n - 1 - n // 2), (0, 0)), mode="edge")
+    return np.stack([np.convolve(pad[:, j], k, mode="valid") for j in range(x.shape[1])], 1)
+
+
+DOF = {"surge": 0, "sway": 1, "heave": 2, "roll": 3, "pitch": 4, "yaw": 5}
+
+
+def _analyse(r: dict[str, Any], case: str, args: argparse.Namespace, dof: int) -> dict[str, Any]:
+    T = r["period"]
+    cyc = r["hook_cycle"]
+    fc_true = r["law_offset"] + r["law_slope"] * np.abs(r["fl"])
+    if args.truth == "noisy":
+        fc_true = fc_true * r["noise"]
+    fc_true = _smooth(fc_true, max(1, int(round(args.truth_smooth_s / T))))
+    rel = (r["fc_hat"] - fc_true) / fc_true
+    # end of the evaluation window (cycle numbers of the record)
+    win_cycles = r["rec_cycle"][r["window"] == 1.0]
+    end_c = int(win_cycles.max()) if win_cycles.size else int(cyc.max())
+    t0c = r["change_cycle"] if case == "load_change" else int(r["reset_cycle"] or 0)
+    sel = (cyc >= t0c) & (cyc <= end_c)
+    c_sel, rel_sel = cyc[sel], rel[sel]
+    inside = np.all(np.abs(rel_sel) <= args.tol, axis=1)
+    bad = np.nonzero(~inside)[0]
+    if bad.size == 0:
+        conv_c: int | None = int(c_sel[0])
+    elif bad[-1] + 1 < c_sel.size:
+        conv_c = int(c_sel[bad[-1] + 1])
+    else:
+        conv_c = None
+    per_leg = []
+    for j in range(6):
+        bj = np.nonzero(np.abs(rel_sel[:, j]) > args.tol)[0]
+        per_leg.append(0.0 if bj.size == 0 else
+                       (None if bj[-1] + 1 >= c_sel.size else
+                        round(float((c_sel[bj[-1] + 1] - t0c) * T), 4)))
+    last = rel_sel[-1]
+    d: dict[str, Any] = {
+        "convergence_s": None if conv_c is None else round((conv_c - t0c) * T, 4),
+        "convergence_s_per_leg": per_leg,
+        "evaluated_until_s_after_event": round((end_c - t0c) * T, 3),
+        "final_rel_error_pct": [round(100 * float(x), 2) for x in last],
+        "max_rel_error_pct_at_event": [round(100 * float(x), 2) for x in rel_sel[0]],
+        "final_fc_hat_n": [round(float(x), 2) for x in r["fc_hat"][sel][-1]],
+        "final_fc_true_n": [round(float(x), 2) for x in fc_true[sel][-1]],
+        "final_fl_hat_n": [round(float(x), 1) for x in r["fl_hat"][sel][-1]],
+        "exit_code": r["exit_code"], "reason": r["reason"], "wall_s": round(r["wall_s"], 1),
+    }
+    # tracking error of the commanded DOF (record rows), window before vs after the event
+    rc = r["rec_cycle"]
+    err = r["q"][:, dof] - r["q_d"][:, dof]
+    scale = 1e3 if dof < 3 else 180.0 / math.pi
+    w = int(round(args.err_window_s / T))
+
+    def mx(a: int, b: int) -> float | None:
+        m = (rc >= a) & (rc < b) & (r["phase"] == 1.0)
+        v = err[m]
+        v = v[np.isfinite(v)]
+        return round(float(np.max(np.abs(v)) * scale), 4) if v.size else None
+    d["tracking_unit"] = "mm" if dof < 3 else "deg"
+    if case == "load_change":
+        fl = np.abs(r["fl"])
+        n1 = int(round(1.0 / T))
+        b = (cyc >= t0c - n1) & (cyc < t0c)
+        a = (cyc >= t0c + n1) & (cyc < t0c + 2 * n1)
+        fb = r["law_offset"] + r["law_slope"] * fl[b].mean(0)
+        fa = r["law_offset"] + r["law_slope"] * fl[a].mean(0)
+        d["true_fc_before_n"] = [round(float(x), 2) for x in fb]
+        d["true_fc_after_n"] = [round(float(x), 2) for x in fa]
+        d["true_fc_change_pct"] = [round(100 * float(x), 1) for x in (fa - fb) / fb]
+        d["axial_load_before_n"] = [round(float(x), 1) for x in fl[b].mean(0)]
+        d["axial_load_after_n"] = [round(float(x), 1) for x in fl[a].mean(0)]
+        d["tracking_max_abs_before"] = mx(t0c - w, t0c)
+        d["tracking_max_abs_after"] = mx(t0c, t0c + w)
+        d["tracking_window_s"] = args.err_window_s
+    else:
+        d["start_fc_hat_n"] = [round(float(x), 2) for x in r["fc_start"]]
+        d["start_fc_true_n"] = [round(float(x), 2) for x in r["fc_true_start"]]
+        d["start_clipped_by_bounds"] = r["clipped"]
+        mot = rc[r["window"] == 1.0]
+        if mot.size:
+            m0 = int(mot.min())
+            d["tracking_max_abs_first_window_s"] = mx(m0, m0 + w)
+            d["tracking_max_abs_eval_window"] = mx(m0, int(mot.max()) + 1)
+    return d
+
+
+def _job(item: tuple[str, str, dict[str, Any]]) -> tuple[str, str, dict[str, Any]]:
+    ctrl, case, ad = item
+    return ctrl, case, _run(ctrl, case, ad)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--trajectory", default="heave")
+    p.add_argument("--fast", default="RJTSC")
+    p.add_argument("--conservative", default="RJSC")
+    p.add_argument("--payload-kg", type=float, default=100.0)
+    p.add_argument("--change-s", type=float, default=7.2,
+                   help="time of the payload change since the loop's start (default: 3 s into "
+                        "the heave evaluation window: move 2 s, hold 0.2 s, ramp-in 2 s)")
+    p.add_argument("--offset", type=float, default=0.30)
+    p.add_argument("--tol", type=float, default=0.05)
+    p.add_argument("--truth", choices=("law", "noisy"), default="law")
+    p.add_argument("--truth-smooth-s", type=float, default=0.1)
+    p.add_argument("--err-window-s", type=float, default=2.0)
+    p.add_argument("--jobs", type=int, default=2)
+    p.add_argument("--set", action="append", default=[])
+    p.add_argument("--out", default=None, help="keep the runs' records here")
+    args = p.parse_args(argv)
+    out = args.out or tempfile.mkdtemp(prefix="stewart-est-")
+    ad = {"set": args.set, "change_s": args.change_s, "payload_kg": args.payload_kg,
+          "offset": args.offset, "trajectory": args.trajectory, "out": out}
+    items = [(c, case, ad) for case in ("load_change", "initial_offset")
+             for c in (args.fast, args.conservative)]
+    if args.jobs > 1:
+        with ProcessPoolExecutor(args.jobs) as ex:
+            results = list(ex.map(_job, items))
+    else:
+        results = [_job(i) for i in items]
+    motion_dof = _motion_dof(args.trajectory)
+    cases: dict[str, dict[str, Any]] = {"load_change": {}, "initial_offset": {}}
+    for ctrl, case, r in results:
+        cases[case][ctrl] = _analyse(r, case, args, motion_dof)
+
+    def summary(case: str) -> dict[str, Any]:
+        f = cases[case][args.fast]["convergence_s"]
+        c = cases[case][args.conservative]["convergence_s"]
+        if f is not None and c is not None:
+            sp: float | None = round(c / f, 2) if f > 0 else None
+        else:
+            sp = None
+        return {"fast_convergence_s": f, "conservative_convergence_s": c, "speedup": sp,
+                "fast": args.fast, "conservative": args.conservative,
+                "details": cases[case]}
+
+    lc = summary("load_change")
+    res: dict[str, Any] = {
+        "bench": "estimator",
+        "trajectory": args.trajectory, "period_s": results[0][2]["period"],
+        "payload_kg": args.payload_kg, "change_s": args.change_s,
+        "initial_offset_fraction": args.offset, "tolerance": args.tol,
+        "truth": f"rig law Fc(|F_L|) per leg at the plant's axial load"
+                 f"{' x noise factor' if args.truth == 'noisy' else ' (no 2 % noise)'}, "
+                 f"moving average {args.truth_smooth_s} s",
+        "speedup_goal": 3.0,
+        **{k: lc[k] for k in ("fast_convergence_s", "conservative_convergence_s", "speedup")},
+        "load_change": lc,
+        "initial_offset": summary("initial_offset"),
+        "records": out,
+    }
+    print(json.dumps(res, indent=1, allow_nan=False, default=_jsonable))
+    return 0
+
+
+def _jsonable(o: Any) -> Any:
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    return str(o)
+
+
+def _motion_dof(name: str) -> int:
+    from stewart_hil.config import load_config
+    from stewart_hil.trajectory import load_trajectory
+
+    m = load_trajectory(name, load_config(sets=BASE_SETS))
+    try:
+        amps = np.abs(np.asarray(m.amplitude, dtype=float))   # if the motion exposes it
+        return int(np.argmax(amps))
+    except AttributeError:
+        return DOF.get(name, 2)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
