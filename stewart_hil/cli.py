@@ -83,7 +83,7 @@ def cmd_rig(args: argparse.Namespace) -> int:
 
     cfg = load(args)
     return run_rig(cfg, cfg["can"]["interface"], cfg["can"]["channel"],
-                   single_cylinder=args.single_cylinder) or 0
+                   single_cylinder=args.single_cylinder, lockstep=args.lockstep) or 0
 
 
 def _run_opts(args: argparse.Namespace, lockstep_default: bool):  # -> RunOptions
@@ -226,6 +226,11 @@ def _setup_rig(p: argparse.ArgumentParser) -> None:
     _bus_args(p)
     p.add_argument("--single-cylinder", action="store_true",
                    help="one drive on the single-cylinder friction rig")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--lockstep", dest="lockstep", action="store_true", default=None,
+                   help="the master waits for TPDOs: wall-clock watchdogs (drive.lockstep_timeout_s)")
+    g.add_argument("--real-time", dest="lockstep", action="store_false",
+                   help="the master paces SYNC: SYNC watchdog in periods (default run.lockstep)")
 
 
 def _setup_run(p: argparse.ArgumentParser) -> None:

@@ -120,7 +120,7 @@ class RunOptions:
     injectors: list[tuple[str, Any]] = field(default_factory=list)
     #: lockstep: wait this long for the first TPDO of a cycle, then as long as frames keep
     #: coming at most ``lockstep_gap_s`` apart (a missing TPDO costs one gap, not a timeout)
-    lockstep_first_s: float = 0.25
+    lockstep_first_s: float = 0.5
     lockstep_gap_s: float = 0.02
     #: a leg that moves more than this times the cylinder's speed limit in one cycle is an
     #: implausible measurement (safe stop)

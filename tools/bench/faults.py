@@ -54,6 +54,10 @@ BASE_SETS = [
     "rig.initial_pose=[0.0, 0.0, -0.01, 0.0, 0.0, 0.0]",   # short runs: rest 10 mm below home,
     "run.move_to_start_s=0.2",      # the move from there in 0.2 s,
     "run.stop_ramp_s=0.2",          # a 0.2 s stop ramp
+    # the drives' lockstep watchdogs (SYNC, and the heartbeat consumer with it) are wall-clock
+    # ones: widened so that a starved rig thread on a loaded machine cannot fire them; no fault
+    # of the campaign relies on them (the settling after a run counts the drives' RPDO watchdog)
+    "drive.lockstep_timeout_s=10",
 ]
 TRAJECTORY = """\
 trajectory:
