@@ -23,7 +23,9 @@ controller's ``est.fc`` at the same hook (the estimate after the previous cycle'
 
 Convergence time: from the event (payload change, or the controller's reset for the offset case)
 to the first cycle after which |Fc_hat_i - Fc_i| <= 5 % Fc_i holds for every leg up to the end
-of the motion's evaluation window; null if it never holds to the end (with the final errors).
+of the motion's evaluation window, and that cycle at least ``--min-hold-s`` (1 s) before that
+end; null otherwise (with the final errors). ``by_tolerance`` repeats the measure at 5, 10, 15
+and 20 % (supplementary). Four runs of ~16 s each, two at a time (``--jobs``): about 45 s.
 
     .venv/bin/python tools/bench/estimator.py                 # RJTSC vs RJSC, both cases
     .venv/bin/python tools/bench/estimator.py --conservative PIDJSC
@@ -89,11 +91,14 @@ def _run(controller: str, case: str, args_d: dict[str, Any]) -> dict[str, Any]:
                 fc_true = law.coulomb(fl)
                 ctrl.est.fc[:] = (1.0 + offset) * fc_true
                 ctrl.est.fv[:] = (1.0 + offset) * law.viscous
-                box["fc_start"] = ctrl.est.fc.copy()
+                e = ctrl.est
+                box["clipped"] = {
+                    "fc": bool(np.any(e.fc > e.fc_hi_max) or np.any(e.fc < e.fc_lo_max)),
+                    "fv": bool(np.any(e.fv > e.fv_hi) or np.any(e.fv < e.fv_lo))}
+                np.clip(e.fc, e.fc_lo_max, e.fc_hi_max, out=e.fc)   # as reset() would
+                np.clip(e.fv, e.fv_lo, e.fv_hi, out=e.fv)
+                box["fc_start"] = e.fc.copy()
                 box["fc_true_start"] = fc_true
-                box["clipped"] = bool(np.any(ctrl.est.fc > ctrl.est.fc_hi_max)
-                                      or np.any(ctrl.est.fc < ctrl.est.fc_lo_max)
-                                      or np.any(ctrl.est.fv > ctrl.est.fv_hi))
                 box["reset_cycle"] = box["cycle"]
             ctrl.reset = reset
         return ctrl
@@ -167,6 +172,8 @@ def _analyse(r: dict[str, Any], case: str, args: argparse.Namespace, dof: int) -
     t0c = r["change_cycle"] if case == "load_change" else int(r["reset_cycle"] or 0)
     sel = (cyc >= t0c) & (cyc <= end_c)
     c_sel, rel_sel = cyc[sel], rel[sel]
+    # a time is only counted if it is followed by at least min_hold_s within the tolerance
+    last_ok = c_sel[-1] - int(round(args.min_hold_s / T))
     inside = np.all(np.abs(rel_sel) <= args.tol, axis=1)
     bad = np.nonzero(~inside)[0]
     if bad.size == 0:
@@ -175,17 +182,38 @@ def _analyse(r: dict[str, Any], case: str, args: argparse.Namespace, dof: int) -
         conv_c = int(c_sel[bad[-1] + 1])
     else:
         conv_c = None
+    if conv_c is not None and conv_c > last_ok:
+        conv_c = None
     per_leg = []
     for j in range(6):
         bj = np.nonzero(np.abs(rel_sel[:, j]) > args.tol)[0]
         per_leg.append(0.0 if bj.size == 0 else
-                       (None if bj[-1] + 1 >= c_sel.size else
+                       (None if bj[-1] + 1 >= c_sel.size or c_sel[bj[-1] + 1] > last_ok else
                         round(float((c_sel[bj[-1] + 1] - t0c) * T), 4)))
     last = rel_sel[-1]
+
+    def conv(tol: float) -> float | None:
+        ok = np.all(np.abs(rel_sel) <= tol, axis=1)
+        b = np.nonzero(~ok)[0]
+        if b.size == 0:
+            return 0.0
+        if b[-1] + 1 >= c_sel.size or c_sel[b[-1] + 1] > last_ok:
+            return None
+        return round(float((c_sel[b[-1] + 1] - t0c) * T), 4)
+
+    def at(ts: float) -> list[float] | None:
+        i = np.searchsorted(c_sel, t0c + int(round(ts / T)))
+        return None if i >= c_sel.size else [round(100 * float(x), 2) for x in rel_sel[i]]
+    first_in = np.nonzero(inside)[0]
     d: dict[str, Any] = {
         "convergence_s": None if conv_c is None else round((conv_c - t0c) * T, 4),
         "convergence_s_per_leg": per_leg,
         "evaluated_until_s_after_event": round((end_c - t0c) * T, 3),
+        "first_all_within_s": None if first_in.size == 0 else
+        round(float((c_sel[first_in[0]] - t0c) * T), 4),
+        "convergence_s_at_tolerance": {f"{int(round(100 * tl))}%": conv(tl)
+                                       for tl in (0.05, 0.10, 0.15, 0.20)},
+        "rel_error_pct_at_1s": at(1.0), "rel_error_pct_at_3s": at(3.0),
         "final_rel_error_pct": [round(100 * float(x), 2) for x in last],
         "max_rel_error_pct_at_event": [round(100 * float(x), 2) for x in rel_sel[0]],
         "final_fc_hat_n": [round(float(x), 2) for x in r["fc_hat"][sel][-1]],
@@ -219,6 +247,7 @@ def _analyse(r: dict[str, Any], case: str, args: argparse.Namespace, dof: int) -
         d["axial_load_after_n"] = [round(float(x), 1) for x in fl[a].mean(0)]
         d["tracking_max_abs_before"] = mx(t0c - w, t0c)
         d["tracking_max_abs_after"] = mx(t0c, t0c + w)
+        d["tracking_max_abs_after_2nd_window"] = mx(t0c + w, t0c + 2 * w)
         d["tracking_window_s"] = args.err_window_s
     else:
         d["start_fc_hat_n"] = [round(float(x), 2) for x in r["fc_start"]]
@@ -248,25 +277,42 @@ def main(argv: list[str] | None = None) -> int:
                         "the heave evaluation window: move 2 s, hold 0.2 s, ramp-in 2 s)")
     p.add_argument("--offset", type=float, default=0.30)
     p.add_argument("--tol", type=float, default=0.05)
+    p.add_argument("--min-hold-s", type=float, default=1.0,
+                   help="a convergence time must be followed by at least this long within the "
+                        "tolerance before the end of the window (else null)")
     p.add_argument("--truth", choices=("law", "noisy"), default="law")
     p.add_argument("--truth-smooth-s", type=float, default=0.1)
     p.add_argument("--err-window-s", type=float, default=2.0)
+    p.add_argument("--periods", type=int, default=None,
+                   help="evaluated periods of the motion (default: the trajectory file's)")
+    p.add_argument("--cases", default="load_change,initial_offset")
     p.add_argument("--jobs", type=int, default=2)
     p.add_argument("--set", action="append", default=[])
     p.add_argument("--out", default=None, help="keep the runs' records here")
     args = p.parse_args(argv)
     out = args.out or tempfile.mkdtemp(prefix="stewart-est-")
+    trajectory = args.trajectory
+    if args.periods is not None:     # a copy of the trajectory file with more periods
+        import yaml
+
+        src = Path(trajectory) if Path(trajectory).suffix else \
+            ROOT / "config" / "trajectories" / f"{trajectory}.yaml"
+        doc = yaml.safe_load(src.read_text())
+        doc["trajectory"]["periods"] = int(args.periods)
+        trajectory = str(Path(out) / f"{src.stem}-{args.periods}p.yaml")
+        Path(out).mkdir(parents=True, exist_ok=True)
+        Path(trajectory).write_text(yaml.safe_dump(doc))
     ad = {"set": args.set, "change_s": args.change_s, "payload_kg": args.payload_kg,
-          "offset": args.offset, "trajectory": args.trajectory, "out": out}
-    items = [(c, case, ad) for case in ("load_change", "initial_offset")
-             for c in (args.fast, args.conservative)]
+          "offset": args.offset, "trajectory": trajectory, "out": out}
+    case_list = [c for c in args.cases.split(",") if c]
+    items = [(c, case, ad) for case in case_list for c in (args.fast, args.conservative)]
     if args.jobs > 1:
         with ProcessPoolExecutor(args.jobs) as ex:
             results = list(ex.map(_job, items))
     else:
         results = [_job(i) for i in items]
-    motion_dof = _motion_dof(args.trajectory)
-    cases: dict[str, dict[str, Any]] = {"load_change": {}, "initial_offset": {}}
+    motion_dof = _motion_dof(trajectory)
+    cases: dict[str, dict[str, Any]] = {c: {} for c in case_list}
     for ctrl, case, r in results:
         cases[case][ctrl] = _analyse(r, case, args, motion_dof)
 
@@ -277,25 +323,43 @@ def main(argv: list[str] | None = None) -> int:
             sp: float | None = round(c / f, 2) if f > 0 else None
         else:
             sp = None
+        # the same measure at looser tolerances (supplementary, to show the scale); where the
+        # fast estimator converged and the conservative one did not, only a lower bound
+        # ((the evaluated time - min_hold_s) / the fast time) is known
+        by_tol: dict[str, Any] = {}
+        df, dc = cases[case][args.fast], cases[case][args.conservative]
+        for key, ft in df["convergence_s_at_tolerance"].items():
+            ct = dc["convergence_s_at_tolerance"][key]
+            e: dict[str, Any] = {"fast_s": ft, "conservative_s": ct,
+                                 "speedup": round(ct / ft, 1) if ft and ct is not None else None}
+            if ft and ct is None:
+                e["speedup_lower_bound"] = round(
+                    (dc["evaluated_until_s_after_event"] - args.min_hold_s) / ft, 1)
+            by_tol[key] = e
         return {"fast_convergence_s": f, "conservative_convergence_s": c, "speedup": sp,
                 "fast": args.fast, "conservative": args.conservative,
-                "details": cases[case]}
+                "by_tolerance": by_tol, "details": cases[case]}
 
-    lc = summary("load_change")
     res: dict[str, Any] = {
         "bench": "estimator",
-        "trajectory": args.trajectory, "period_s": results[0][2]["period"],
+        "trajectory": args.trajectory, "periods": args.periods,
+        "period_s": results[0][2]["period"],
         "payload_kg": args.payload_kg, "change_s": args.change_s,
         "initial_offset_fraction": args.offset, "tolerance": args.tol,
+        "min_hold_s": args.min_hold_s,
         "truth": f"rig law Fc(|F_L|) per leg at the plant's axial load"
                  f"{' x noise factor' if args.truth == 'noisy' else ' (no 2 % noise)'}, "
                  f"moving average {args.truth_smooth_s} s",
         "speedup_goal": 3.0,
-        **{k: lc[k] for k in ("fast_convergence_s", "conservative_convergence_s", "speedup")},
-        "load_change": lc,
-        "initial_offset": summary("initial_offset"),
-        "records": out,
     }
+    if "load_change" in cases:
+        lc = summary("load_change")
+        res.update({k: lc[k] for k in ("fast_convergence_s", "conservative_convergence_s",
+                                       "speedup")})
+        res["load_change"] = lc
+    if "initial_offset" in cases:
+        res["initial_offset"] = summary("initial_offset")
+    res["records"] = out
     print(json.dumps(res, indent=1, allow_nan=False, default=_jsonable))
     return 0
 
@@ -313,12 +377,10 @@ def _motion_dof(name: str) -> int:
     from stewart_hil.trajectory import load_trajectory
 
     m = load_trajectory(name, load_config(sets=BASE_SETS))
-    try:
-        amps = np.abs(np.asarray(m.amplitude, dtype=float))   # if the motion exposes it
-        return int(np.argmax(amps))
-    except AttributeError:
+    sines = getattr(m, "sines", ())
+    if not sines:
         return DOF.get(name, 2)
-
+    return int(max(sines, key=lambda s: abs(s.amplitude)).dof)
 
 if __name__ == "__main__":
     raise SystemExit(main())

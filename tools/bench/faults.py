@@ -133,7 +133,8 @@ def build_jobs(seeds: int, kinds: set[str] | None = None, quick: bool = False) -
 
     win = 150
     for at in moments[:2] if not quick else moments:
-        for s in sd:
+        for s0 in sd:
+            s = 1000 * s0 + at
             for rate in (0.01, 0.05):
                 add("drop", f"tpdo rate {rate}", f"drop:ids={TPDO1},dir=rx,rate={rate},at={at},"
                     f"cycles={win}", "master", s, at, "tolerated")
@@ -157,10 +158,12 @@ def build_jobs(seeds: int, kinds: set[str] | None = None, quick: bool = False) -
                 "safe_stop")
             add("delay", "node delayed 5 syncs", f"delay:ids=0x{0x180 + node:03X},dir=rx,"
                 f"syncs=5,at={at}", "master", s, at, "safe_stop")
-            add("corrupt", "one bit flip", f"corrupt:ids={TPDO1},dir=rx,mode=bit,n=1,count=1,"
-                f"at={at}", "master", s, at, "either")
-            add("corrupt", "one byte", f"corrupt:ids={TPDO1},dir=rx,mode=byte,n=1,count=1,"
-                f"at={at}", "master", s, at, "either")
+            # which bit / byte is the seed's choice: one seed per run, so that the runs sample
+            # the whole word (a low bit is an undetectable, harmless change)
+            add("corrupt", "one bit flip", f"corrupt:ids=0x{0x180 + node:03X},dir=rx,mode=bit,"
+                f"n=1,count=1,at={at}", "master", 1000 * s + at, at, "either")
+            add("corrupt", "one byte", f"corrupt:ids=0x{0x180 + node:03X},dir=rx,mode=byte,n=1,"
+                f"count=1,at={at}", "master", 2000 * s + at, at, "either")
             add("silent", "node silent (rig tx)", f"silent:node={node},dir=tx,at={at}", "rig", s,
                 at, "safe_stop")
             add("emcy", "drive fault", f"emcy:node={node},at={at},code="
