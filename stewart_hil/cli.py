@@ -165,6 +165,9 @@ def cmd_sim(args: argparse.Namespace) -> int:
     from stewart_hil.runtime.loop import print_summary
     from stewart_hil.runtime.sim import simulate
 
+    # The in-process rig boots fresh, unconfigured drives: `sim` commissioning writes the PDO
+    # maps even under a hardware profile that only verifies them (can.commissioning: verify).
+    args.set = list(args.set) + ["can.commissioning=write"]
     cfg = load(args)
     opts = _run_opts(args, lockstep_default=True)
     _check_eds(cfg)

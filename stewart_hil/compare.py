@@ -38,7 +38,8 @@ def _one(user_file: str | None, sets: list[str], motion: str, controller: str,
     from stewart_hil.runtime.sim import simulate
     from stewart_hil.trajectory import load_trajectory
 
-    cfg = load_config(user_file, sets)
+    # a fresh in-process rig: commissioning writes the PDO maps whatever the profile says
+    cfg = load_config(user_file, list(sets) + ["can.commissioning=write"])
     mot = load_trajectory(motion, cfg)
     dof = mot.commanded_dofs[0]
     opts = RunOptions(trajectory=motion, controller=controller, lockstep=True,

@@ -66,10 +66,11 @@ def test_bus_load_over_budget(capsys, tmp_path):
 
 def test_unsafe_trajectory(capsys, tmp_path):
     t = tmp_path / "big.yaml"
-    t.write_text("trajectory:\n  sines:\n    - {dof: heave, amplitude: 400.0, "
-                 "frequency_hz: 0.2}\n")
+    t.write_text("trajectory:\n  sines:\n    - {dof: heave, amplitude: 160.0, "
+                 "frequency_hz: 0.05}\n")             # legs beyond leg_max_m: workspace
     refused(capsys, ["sim", "--trajectory", str(t), "--out", str(tmp_path / "r"), *FAST],
-            "big.yaml")
+            "big.yaml", "leg", "beyond")
+    assert not (tmp_path / "r").exists()
 
 
 @pytest.mark.parametrize("text, needle", [

@@ -232,8 +232,8 @@ def run(cfg: "Config", opts: RunOptions, *, bus: "can.BusABC | None" = None,
             old_handlers[s] = signal.signal(s, on_signal)
     try:
         hw.configure()                               # budget, commissioning (raises: exit 2)
-        if opts.verify_maps:
-            verify_pdo_maps(hw)                      # read back (service mode: fast SDO)
+        if opts.verify_maps and cfg.get("can.commissioning") != "verify":
+            verify_pdo_maps(hw)      # what was written, read back (verify mode read it all)
         hw.begin_cyclic()
         # -- a few SYNCs with the drives disabled: every TPDO answers, the legs are measured --
         y0 = _pre_cycles(hw, opts, float(cfg["drive"]["lockstep_timeout_s"]))

@@ -20,9 +20,7 @@ def virtual_channel() -> str:
 
 def sim_config(cfg: "Config", channel: str | None = None) -> "Config":
     """``cfg`` with the CAN link set to a private ``virtual`` channel."""
-    # The in-process rig boots fresh, unconfigured drives: commissioning writes the PDO maps
-    # even under a hardware profile that only verifies them (can.commissioning: verify).
-    return cfg.with_overrides(["can.interface=virtual", "can.commissioning=write",
+    return cfg.with_overrides(["can.interface=virtual",
                                f"can.channel={channel or virtual_channel()}"])
 
 

@@ -38,7 +38,7 @@ TIMEOUT = int(os.environ.get("STEWART_HIL_VCAN_DRIVES_TIMEOUT", "1800"))
 # Both sides: the same heartbeat consumer time (check compares 0x1016 with it), timeouts sized for
 # an emulated guest CPU. The rig alone: its lockstep SYNC watchdog.
 SHARED = ["drive.heartbeat_consumer_ms=10000"]
-MASTER = SHARED + ["can.sdo_timeout_s=3.0", "can.boot_timeout_s=180", "can.state_timeout_s=20",
+MASTER = SHARED + ["can.sdo_timeout_s=10.0", "can.boot_timeout_s=180", "can.state_timeout_s=20",
                    "can.log_flush_s=0", "can.log_format=log"]
 RIG = SHARED + ["drive.lockstep_timeout_s=120"]
 REMAP_LINE = ("node 3: TPDO1 mapping entry 1 (0x1A00:01) is 0x606C0020, config expects "

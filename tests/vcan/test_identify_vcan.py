@@ -36,7 +36,7 @@ TIMEOUT = int(os.environ.get("STEWART_HIL_VCAN_IDENTIFY_TIMEOUT", "900"))
 PROTOCOL = ["identify.weights_kg=[10, 60]", "identify.velocities_mps=[0.02, 0.2]",
             "identify.repeats=[1]", "identify.measure_s=0.5", "identify.min_measure_s=0.3",
             "identify.settle_s=0.1", "identify.fit.min_velocity_mps=0.01",
-            "can.sdo_timeout_s=2.0", "can.boot_timeout_s=30", "can.state_timeout_s=5.0",
+            "can.sdo_timeout_s=10.0", "can.boot_timeout_s=120", "can.state_timeout_s=20.0",
             "identify.tpdo_timeout_s=10", "drive.lockstep_timeout_s=30",
             "drive.heartbeat_consumer_ms=5000"]
 
