@@ -281,7 +281,7 @@ def _type_name(v: Any) -> str:
         return "a number"
     if isinstance(v, str):
         return "a string"
-    if isinstance(v, list):
+    if isinstance(v, (list, tuple)):
         return "a list"
     if isinstance(v, dict):
         return "a mapping"
