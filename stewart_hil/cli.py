@@ -82,6 +82,7 @@ def cmd_rig(args: argparse.Namespace) -> int:
     from drives.rig import run_rig
 
     cfg = load(args)
+    _check_eds(cfg)       # a malformed EDS is one line, before any bus is opened
     return run_rig(cfg, cfg["can"]["interface"], cfg["can"]["channel"],
                    single_cylinder=args.single_cylinder, lockstep=args.lockstep) or 0
 

@@ -228,6 +228,45 @@ def run_case(name: str, master_cmd: list[str], out: Path, seconds: float, period
     return res
 
 
+ECHO = """
+import sys, can
+with can.Bus(interface="udp_loopback", channel=sys.argv[1]) as bus:
+    print("READY", flush=True)
+    while (m := bus.recv(10.0)) is not None and m.arbitration_id != 0x7FF:
+        bus.send(m)
+"""
+
+
+def ping_pong_us(n: int = 2000) -> dict[str, float]:
+    """Round trip of one 8-byte frame to an echo process and back over udp_loopback (us)."""
+    import can
+    import numpy as np
+
+    a, b = free_ports(2)
+    echo = subprocess.Popen([sys.executable, "-c", ECHO, f"127.0.0.1:{b}>127.0.0.1:{a}"],
+                            stdout=subprocess.PIPE, text=True)
+    try:
+        assert echo.stdout is not None and echo.stdout.readline().strip() == "READY"
+        rtt = np.empty(n)
+        msg = can.Message(arbitration_id=0x181, data=bytes(8), is_extended_id=False)
+        with can.Bus(interface=INTERFACE, channel=f"127.0.0.1:{a}>127.0.0.1:{b}") as bus:
+            for i in range(n + 100):
+                t0 = time.perf_counter()
+                bus.send(msg)
+                if bus.recv(1.0) is None:
+                    raise RuntimeError("ping-pong: no echo within 1 s")
+                if i >= 100:
+                    rtt[i - 100] = time.perf_counter() - t0
+            bus.send(can.Message(arbitration_id=0x7FF, is_extended_id=False))
+        echo.wait(10)
+    finally:
+        if echo.poll() is None:
+            echo.kill()
+            echo.wait()
+    return {"p50": round(float(np.percentile(rtt, 50)) * 1e6, 1),
+            "p99": round(float(np.percentile(rtt, 99)) * 1e6, 1), "n": n}
+
+
 def preexec(cpu: int | None, fifo: int | None):  # -> callable for Popen, or None
     if cpu is None and fifo is None:
         return None
@@ -304,6 +343,7 @@ def main() -> int:
                          preexec(rig_cpu, args.rig_fifo), timeout,
                          preexec(None, args.master_fifo))
             r["interface"] = INTERFACE
+            r["interface_ping_pong_us"] = ping_pong_us()
             r["interface_why"] = INTERFACE_WHY
             r["rig_process"] = {"cpu_affinity": rig_cpu, "sched_fifo": args.rig_fifo}
             r["master_process"] = {"sched_fifo": args.master_fifo}
