@@ -479,8 +479,15 @@ class DriveInterface:
         return ok
 
     def quick_stop(self, reason: str = "quick stop requested") -> None:
-        """Latch FAULT and send the quick-stop controlword by the event RPDO (hot-path safe)."""
-        self._latch_fault(reason, quick_stop=True)
+        """Latch FAULT (if not latched already) and send the quick-stop controlword to every
+        drive by the event RPDO (hot-path safe), whatever latched the fault first."""
+        self._latch_fault(reason)
+        self._send_controlword(cia402.CW_QUICK_STOP)
+
+    @property
+    def fresh_tpdos(self) -> int:
+        """How many synchronous TPDOs of the current cycle have arrived so far."""
+        return self._fresh
 
     # -- internals ------------------------------------------------------------------------------
 

@@ -357,9 +357,8 @@ def _wait_tpdos(hw: Any, lockstep: bool, wait_rt: float, first_s: float, gap_s: 
     slice_s = min(gap_s, 0.002)
     if hw.wait_tpdos(slice_s):          # the usual case: all in within the first slice
         return True
-    # hw._fresh: the TPDOs of this cycle so far (DriveInterface has no public accessor yet)
     perf = time.perf_counter
-    seen = hw._fresh
+    seen = hw.fresh_tpdos
     last = perf()
     while True:
         if expect is not None and seen >= expect:
@@ -367,7 +366,7 @@ def _wait_tpdos(hw: Any, lockstep: bool, wait_rt: float, first_s: float, gap_s: 
         if hw.wait_tpdos(slice_s):
             return True
         now = perf()
-        n = hw._fresh
+        n = hw.fresh_tpdos
         if n != seen:
             seen, last = n, now
         elif (seen > 0 and now - last >= gap_s) or now - t_sync >= first_s:
@@ -406,14 +405,7 @@ def _close_quietly(hw: Any) -> None:
 
 def _send_quick_stop(hw: Any, reason: str) -> None:
     """Every drive to quick stop now (the event RPDO that maps 0x6040; hot-path safe)."""
-    from stewart_hil.bus.hardware import Lifecycle
-
-    if hw.state is Lifecycle.ACTIVE:
-        hw.quick_stop(reason)
-    else:
-        # The interface latched FAULT on its own (EMCY, statusword, boot-up): its quick_stop()
-        # then sends nothing, so send the quick-stop controlword directly.
-        hw._send_controlword(cia402.CW_QUICK_STOP)
+    hw.quick_stop(reason)
 
 
 def _partial_row(record: RunRecord, cyc: _Cycle, period: float) -> None:

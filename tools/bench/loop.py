@@ -3,7 +3,7 @@
 controller CPU; the rig in the master's process and the rig as a second process.
 
     .venv/bin/python tools/bench/loop.py [--seconds 60] [--only inprocess|two_process]
-                                         [--keep DIR] [--rig-cpu auto|none|N] [--rig-fifo PRIO]
+        [--keep DIR] [--rig-cpu auto|none|N] [--rig-fifo PRIO] [--master-fifo PRIO] [--set K=V]
 
 Prints one JSON object. Both cases run the paper's roll motion (7 deg, 0.3 Hz, as
 config/trajectories/roll.yaml, with enough periods) with RJTSC in real time at ``run.period_s``
@@ -15,21 +15,29 @@ subprocesses exactly as a user starts them:
 - ``two_process``: ``stewart-hil rig --interface udp_loopback --channel B>A`` and
   ``stewart-hil run --realtime --interface udp_loopback --channel A>B``: the rig as a second
   process over the project's loopback UDP interface (stewart_hil/transport/udp.py; why that
-  interface: ``two_process.interface_why`` and docs/runtime.md). The rig process is pinned to a
-  CPU other than the master's control thread (``--rig-cpu auto``) and runs under normal
-  scheduling unless ``--rig-fifo PRIO`` is given; both are reported.
+  interface: ``two_process.interface_why`` and docs/runtime.md; its ping-pong between two
+  processes: ``interface_ping_pong_us``). The rig process is pinned to a CPU other than the
+  master's control thread (``--rig-cpu auto``) and runs under SCHED_FIFO 70 (``--rig-fifo``;
+  0: normal scheduling), below the master's control thread: the emulated drives stand in for
+  hardware that answers a SYNC in microseconds, and under normal scheduling on a loaded machine
+  they answer too late (measured: the run safe-stops within a few cycles). Both are reported.
+  ``--master-fifo PRIO`` starts the master under SCHED_FIFO so that all its threads (CAN log
+  writer, heartbeat) inherit it; by default the master runs as the CLI sets itself up.
 
-The figures come from each run's own ``run.json`` (``timing``): ``late_fraction`` is the share
-of cycles whose SYNC went out later than ``run.late_fraction`` of the period after its deadline,
-``lateness_*_us`` that lateness's p50/p99/max, ``controller_cpu_us`` the mean time of the control
-law's ``update`` per cycle (``compute_us``; wall time around the call under SCHED_FIFO, so CPU
-time unless the thread was preempted; p50/p99 next to it). ``master_process_cpu_us_per_cycle``
-is the whole master process's CPU (every thread: the loop, FK, safety, record, CAN log writer,
+A run ends early when the loop safe-stops (``stop_reason``, ``safe_stop``); the figures then
+cover the cycles it ran (``cycles``). The figures come from each run's own ``run.json``
+(``timing``): ``late_fraction`` is the share of cycles whose SYNC went out later than
+``run.late_fraction`` of the period after its deadline, ``lateness_*_us`` that lateness's
+p50/p99/max, ``controller_cpu_us`` the mean time of the control law's ``update`` per cycle
+(``compute_us``; wall time around the call under SCHED_FIFO, so CPU time unless the thread was
+preempted; p50/p99/max next to it). ``master_process_cpu_us_per_cycle`` is the whole master
+process's CPU (every thread: the loop with its pacing spin, FK, safety, record, CAN log writer,
 heartbeat; and in ``inprocess`` also the rig's drives and plant) per cycle, from
 ``/proc/PID/stat`` sampled over the steady part of the run (from 1 s after the drives are enabled
-to 1 s before the end), divided by the cycles of that window (window / period).
-``rig_process_cpu_us_per_cycle`` likewise for the rig process. ``realtime`` is what the run
-applied (run.json ``realtime``).
+to 1 s before the end or a safe stop), divided by the cycles of that window (window / period);
+null when that window is shorter than 2 s. ``rig_process_cpu_us_per_cycle`` likewise for the
+rig process. ``realtime`` is what the run applied (run.json ``realtime``). Deadlines the pacer
+skipped after an overrun of more than a period are not in run.json and so not counted.
 
 The machine is shared: ``load_before`` is the 1-minute load average before each case. The goal on
 an idle 2-core machine: no SYNC later than half a period in 60 s, p99 lateness <= 200 us,
@@ -267,6 +275,16 @@ def ping_pong_us(n: int = 2000) -> dict[str, float]:
             "p99": round(float(np.percentile(rtt, 99)) * 1e6, 1), "n": n}
 
 
+def _may_fifo() -> bool:
+    """Whether this process may use SCHED_FIFO (root, CAP_SYS_NICE or an rtprio limit)."""
+    import resource
+
+    if os.geteuid() == 0:
+        return True
+    soft, _ = resource.getrlimit(resource.RLIMIT_RTPRIO)
+    return soft > 0
+
+
 def preexec(cpu: int | None, fifo: int | None):  # -> callable for Popen, or None
     if cpu is None and fifo is None:
         return None
@@ -287,8 +305,10 @@ def main() -> int:
     ap.add_argument("--rig-cpu", default="auto",
                     help="pin the rig process to this CPU; auto: one not in "
                          "run.realtime.cpu_affinity; none: not pinned")
-    ap.add_argument("--rig-fifo", type=int, metavar="PRIO",
-                    help="run the rig process under SCHED_FIFO at PRIO (default: normal)")
+    ap.add_argument("--rig-fifo", type=int, default=70, metavar="PRIO",
+                    help="run the rig process under SCHED_FIFO at PRIO (default 70, below the "
+                         "master's control thread; 0: normal scheduling); the emulated drives "
+                         "stand in for hardware that answers a SYNC within microseconds")
     ap.add_argument("--master-fifo", type=int, metavar="PRIO",
                     help="start the master process under SCHED_FIFO at PRIO, so that every "
                          "thread it starts inherits it (the control thread then sets "
@@ -308,6 +328,12 @@ def main() -> int:
         rig_cpu = None
     else:
         rig_cpu = int(args.rig_cpu)
+    rig_fifo = args.rig_fifo or None
+    if rig_fifo is not None and not _may_fifo():
+        result_note = f"SCHED_FIFO {rig_fifo} for the rig not permitted here: normal scheduling"
+        rig_fifo = None
+    else:
+        result_note = None
     timeout = args.seconds * 3 + 120
     sets: list[str] = []
     for s in args.set:
@@ -340,12 +366,13 @@ def main() -> int:
                           "--channel", f"127.0.0.1:{a}>127.0.0.1:{b}",
                           "--out", str(out / "two_process")]
             r = run_case("two_process", master_cmd, out, args.seconds, period, rig_cmd,
-                         preexec(rig_cpu, args.rig_fifo), timeout,
+                         preexec(rig_cpu, rig_fifo), timeout,
                          preexec(None, args.master_fifo))
             r["interface"] = INTERFACE
             r["interface_ping_pong_us"] = ping_pong_us()
             r["interface_why"] = INTERFACE_WHY
-            r["rig_process"] = {"cpu_affinity": rig_cpu, "sched_fifo": args.rig_fifo}
+            r["rig_process"] = {"cpu_affinity": rig_cpu, "sched_fifo": rig_fifo,
+                                "note": result_note}
             r["master_process"] = {"sched_fifo": args.master_fifo}
             result["two_process"] = r
     print(json.dumps(result))
