@@ -273,3 +273,18 @@ def test_no_frame_sequence_crashes_the_drive(cfg, frames) -> None:
     assert b.d.state in State
     # every SDO answer is a full 8-byte frame
     assert all(len(d) == 8 for c, d in b.sent if c == 0x580 + NODE)
+
+
+def test_nmt_stop_while_enabled_turns_the_torque_off(bench: Bench) -> None:
+    """NMT stopped ends PDO communication: an enabled drive must not keep its last torque."""
+    bench.nmt(cia402.NMT_START)
+    for cw in (0x0006, 0x0007, 0x000F):
+        bench.sdo_write(0x6040, 0, cw, 2)
+    assert bench.d.state is State.OPERATION_ENABLED
+    bench.take()
+    bench.nmt(cia402.NMT_STOP)
+    assert bench.d.state is State.FAULT
+    assert bench.d.torque_nm == 0.0
+    (cob, data), = bench.take(0x80 + NODE)
+    assert int.from_bytes(data[:2], "little") == cia402.EMCY_COMMUNICATION
+    assert bench.d.nmt == cia402.HB_STOPPED

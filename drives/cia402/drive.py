@@ -82,6 +82,7 @@ SRC_FOLLOWING = 4
 SRC_LIMIT_LOW = 5
 SRC_LIMIT_HIGH = 6
 SRC_TORQUE = 7
+SRC_NMT_STOP = 8
 
 
 class Drive:
@@ -283,6 +284,12 @@ class Drive:
                     p.last = None
                 self._flush_events()
         elif cs == cia402.NMT_STOP:
+            # NMT stopped ends PDO communication: a drive with its power stage on would keep its
+            # last torque target with nobody commanding it. Our choice (documented in
+            # docs/drives.md): react as to a communication loss -- EMCY (while still allowed to
+            # send it), torque off, FAULT -- then enter stopped.
+            if self.state in (State.OPERATION_ENABLED, State.QUICK_STOP_ACTIVE):
+                self._fault(cia402.EMCY_COMMUNICATION, SRC_NMT_STOP, 0)
             self.nmt = cia402.HB_STOPPED
             self._sdo.reset()
         elif cs == cia402.NMT_PRE_OPERATIONAL:
