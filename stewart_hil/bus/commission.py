@@ -472,8 +472,10 @@ class Commissioner:
         """Every node up, its identity checked, NMT pre-operational."""
         self.wait_up()
         for n in self.layout.node_ids:
-            self.check_identity(n)
+            # pre-operational first: a node left NMT-stopped (by an earlier run) answers its
+            # heartbeat but no SDO until then; the NMT command moves nothing
             self.nmt(n, cia402.NMT_PRE_OPERATIONAL)
+            self.check_identity(n)
 
     def configure_all(self) -> None:
         """Everything up to NMT operational (the drives' power stages stay off)."""
