@@ -25,3 +25,26 @@ def workspace_poses(n: int, seed: int = 0, scale: float = 1.0) -> np.ndarray:
     rng = np.random.default_rng(seed)
     amp = np.array([0.06, 0.06, 0.05, np.radians(8), np.radians(8), np.radians(10)]) * scale
     return rng.uniform(-1.0, 1.0, (n, 6)) * amp
+
+
+OUR_THREADS = ("can-reader", "can-master-heartbeat", "can-log-writer", "stewart-hil-rig")
+
+
+def assert_no_leaks(bus_prefix: str, grace_s: float = 2.0) -> None:
+    """Fail when a master/rig thread or a virtual bus whose channel starts with ``bus_prefix``
+    is still alive ``grace_s`` after a test (python-can's own test style)."""
+    import threading
+    import time
+
+    from can.interfaces import virtual
+
+    deadline = time.monotonic() + grace_s
+    while True:
+        threads = [t.name for t in threading.enumerate() if t.name in OUR_THREADS]
+        buses = [ch for ch, qs in virtual.channels.items()
+                 if str(ch).startswith(bus_prefix) and qs]
+        if not (threads or buses) or time.monotonic() > deadline:
+            break
+        time.sleep(0.02)
+    assert not threads, f"leaked threads: {threads}"
+    assert not buses, f"leaked virtual buses: {buses}"

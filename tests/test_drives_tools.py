@@ -10,12 +10,13 @@ from __future__ import annotations
 
 import csv
 import itertools
-import threading
 from pathlib import Path
 
 import can
 import numpy as np
 import pytest
+
+from conftest import assert_no_leaks
 
 from stewart_hil import cia402, cli
 from stewart_hil.bus import tools
@@ -32,7 +33,6 @@ ROOT = Path(__file__).resolve().parents[1]
 AKD = str(ROOT / "config" / "hardware" / "akd.yaml")
 EMU = str(ROOT / "config" / "hardware" / "akd-emulator.yaml")
 _ch = itertools.count()
-OUR_THREADS = ("can-reader", "can-master-heartbeat", "can-log-writer", "stewart-hil-rig")
 NODES = (1, 2, 3, 4, 5, 6)
 
 
@@ -40,20 +40,7 @@ NODES = (1, 2, 3, 4, 5, 6)
 def no_leaked_threads_or_buses():
     """Fail a test that leaves a master/rig thread or a virtual bus of its own behind."""
     yield
-    import time as _time
-
-    from can.interfaces import virtual
-
-    deadline = _time.monotonic() + 2.0
-    while True:
-        threads = [t.name for t in threading.enumerate() if t.name in OUR_THREADS]
-        buses = [ch for ch, qs in virtual.channels.items()
-                 if str(ch).startswith("test-bus-drives") and qs]
-        if not (threads or buses) or _time.monotonic() > deadline:
-            break
-        _time.sleep(0.02)
-    assert not threads, f"leaked threads: {threads}"
-    assert not buses, f"leaked virtual buses: {buses}"
+    assert_no_leaks("test-bus-drives")
 
 
 class Bench:
