@@ -3,6 +3,7 @@ run:
   period_s: 0.00157            # paper section 4.2
   lockstep: false              # real-time pacing by default; --lockstep waits for TPDOs instead
   spin_s: 0.0002               # sleep until this long before a deadline, then spin
+  tpdo_wait_fraction: 0.6      # real time: wait for the TPDOs of this SYNC up to this fraction of T
   late_fraction: 0.5           # a SYNC later than this fraction of the period is "late"
   realtime:
     sched_fifo_priority: 80    # applied when permitted

@@ -83,3 +83,44 @@ def test_background_writer_flushes_during_the_run(tmp_path):
     finally:
         rec.close()
     assert len(rec.path.read_text().splitlines()) == 1000
+
+
+def test_a_spool_left_by_a_killed_run_converts_to_the_same_log(tmp_path):
+    """The background writer spools; the log itself is written at close. A run that never
+    closes (killed) leaves the spool, complete up to the last flush, and it converts."""
+    from stewart_hil.bus.trace import convert_spool, main, read_spool
+
+    rec = Recorder(tmp_path / "run", "asc", flush_s=0.02)
+    frames = [(1000.0 + i * 1e-4, 0x181 + i % 6, struct.pack("<i", i), bool(i % 2))
+              for i in range(500)]
+    for f in frames:
+        rec.record(*f)
+    rec.record_msg(can.Message(timestamp=1000.1, arbitration_id=0x1ABCDE, is_extended_id=True,
+                               data=b"\x01"))
+    rec.record_msg(can.Message(timestamp=1000.2, arbitration_id=0x601, is_remote_frame=True,
+                               dlc=8, is_extended_id=False))
+    deadline = time.monotonic() + 5.0
+    while rec.frames < 502 and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert rec.spool_path is not None and rec.spool_path.exists()
+    # what a killed process leaves: the spool (plus a truncated record, as a crash mid-write)
+    left = tmp_path / "left.asc.spool"
+    left.write_bytes(rec.spool_path.read_bytes() + b"\x00" * 7)
+    rec.close()
+    assert not rec.spool_path.exists()          # converted and removed at close
+    got = list(read_spool(left))
+    assert len(got) == 502
+    assert [(m.timestamp, m.arbitration_id, bytes(m.data), m.is_rx) for m in got[:500]] == \
+        [(t, c, d, r) for t, c, d, r in frames]
+    assert got[500].is_extended_id and got[500].arbitration_id == 0x1ABCDE
+    assert got[501].is_remote_frame and got[501].dlc == 8
+    out = convert_spool(left, "asc")
+    assert out == tmp_path / "left.asc"
+    ours = [(round(m.timestamp, 6), m.arbitration_id, bytes(m.data))
+            for m in can.LogReader(str(out))]
+    theirs = [(round(m.timestamp, 6), m.arbitration_id, bytes(m.data))
+              for m in can.LogReader(str(rec.path))]
+    assert ours == theirs and len(ours) == 502
+    assert main([str(left), "log"]) == 0 and (tmp_path / "left.asc.log").exists()
+    assert main([str(tmp_path / "missing.spool")]) == 1
+    assert main([]) == 2

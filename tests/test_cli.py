@@ -30,3 +30,13 @@ def test_model_check_prints_home_pose_and_loads():
     assert r.returncode == 0, r.stderr
     assert "home height      0.7672 m" in r.stdout
     assert "42.6" in r.stdout
+
+
+def test_rig_on_a_bus_that_cannot_open_is_one_line_exit_2():
+    r = _cli("rig", "--interface", "udp_loopback", "--channel", "10.0.0.1:5>127.0.0.1:6")
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1, r.stderr
+    assert lines[0].startswith("stewart-hil rig: cannot open CAN bus interface=udp_loopback "
+                               "channel=10.0.0.1:5>127.0.0.1:6: ")
+    assert "not a loopback address" in lines[0]

@@ -490,3 +490,18 @@ def test_tune_gains_finds_the_minimum_of_a_known_cost_deterministically():
         assert abs(math.log(r1.gains[k] / target[k])) < math.log(1.2)
     assert pid_overrides({"kp": 2.0})[0] == "control.pid.kp=[2.0, 2.0, 2.0, 2.0, 2.0, 2.0]"
     load_config(sets=pid_overrides(r1.gains))
+
+
+def test_a_period_the_gains_cannot_hold_is_a_config_error_naming_the_period():
+    """At 40 ms the PD part of the law with the one-period delay is unstable before any robust
+    term: refused in one line naming run.period_s (it used to divide by a zero gain limit)."""
+    from stewart_hil.config import load_config
+    from stewart_hil.control.laws import make_controller
+    from stewart_hil.errors import ConfigError
+
+    for name in ("RJTSC", "RJSC"):
+        cfg = load_config(sets=["run.period_s=0.04"])
+        with pytest.raises(ConfigError, match=r"run\.period_s.*unstable") as ei:
+            make_controller(name, cfg)
+        assert "\n" not in str(ei.value)
+    make_controller("RJTSC", load_config(sets=["run.period_s=0.004"]))   # held: no error

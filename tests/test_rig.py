@@ -169,16 +169,22 @@ def test_remap_then_cyclic_exchange_with_one_period_delay(cfg, buses) -> None:
         sent: list[dict[int, int]] = []
         for k in range(40):
             cmd = {n: int(50 * np.sin(0.3 * k + n)) * (n % 3 + 1) for n in rig.node_ids}
-            got = master.cycle(cmd)
-            # the encoder: this SYNC's sample of the plant (the rig is idle until the next SYNC)
+            # the encoder: the plant as the SYNC finds it (between two SYNCs the rig is idle:
+            # it advanced the plant right after the previous SYNC's TPDOs)
             want = sc.length_to_counts(plant.leg_lengths()).tolist()
+            advances = plant.advances
+            got = master.cycle(cmd)
             assert [got[n][0] for n in rig.node_ids] == want, f"cycle {k}: positions"
+            assert plant.advances == advances + 1        # one period per SYNC, after the TPDOs
+            if k >= 1:
+                # the plant's torque over the period this SYNC began: what the master sent in
+                # the previous cycle (latched, activated at this SYNC)
+                np.testing.assert_allclose(plant.last_torque,
+                                           [sent[k - 1][n] * nm_per_pm for n in rig.node_ids])
             if k >= 2:
                 # torque actual: what the master sent two SYNCs earlier (activated at the next
                 # SYNC, applied over the following period, reported at the SYNC ending it)
                 assert {n: got[n][1] for n in rig.node_ids} == sent[k - 2], f"cycle {k}"
-                np.testing.assert_allclose(plant.last_torque,
-                                           [sent[k - 2][n] * nm_per_pm for n in rig.node_ids])
             sent.append(cmd)
         assert rig.cycles == 40
         assert plant.advances == 40
@@ -308,11 +314,14 @@ def test_default_plant_is_the_real_one(cfg, buses, single) -> None:
     n = len(rig.drives)
     assert rig.plant.leg_lengths().shape == (n,)
     t0 = rig.plant.t
+    sc = Scaling.from_config(cfg)
     rig.boot()
+    at_boot = int(sc.length_to_counts(rig.plant.leg_lengths()[0]))
+    assert rig.drives[0].position_actual == at_boot      # 0x6064 reads the encoder at once
     rig.sync()
     assert rig.plant.t == pytest.approx(t0 + rig.drives[0].period_s)
-    counts = rig.drives[0].position_actual
-    assert counts == int(Scaling.from_config(cfg).length_to_counts(rig.plant.leg_lengths()[0]))
+    # the SYNC latched the encoder before the plant advanced the period
+    assert rig.drives[0].position_actual == at_boot
 
 
 def test_rig_process_main_stops_on_sigterm(tmp_path: Path) -> None:

@@ -165,11 +165,11 @@ def _offset_position(node, at, counts):
     """A rig hook: node's encoder reads ``counts`` more in rig cycle ``at`` (one sample)."""
     def hook(rig):
         d = rig.drive(node)
-        orig = d.on_sync
+        orig = d.sync_latch
 
-        def on_sync(now, pos, vel):
-            orig(now, pos + counts if rig.cycles == at else pos, vel)
-        d.on_sync = on_sync
+        def sync_latch(now, pos, vel):   # rig.cycles counts the SYNCs handled before this one
+            return orig(now, pos + counts if rig.cycles + 1 == at else pos, vel)
+        d.sync_latch = sync_latch
     return hook
 
 

@@ -5,9 +5,9 @@ Transport-free and clock-free: frames come in through :meth:`Drive.on_frame` (or
 (``on_sync(now, ...)``, ``poll(now)``) or read from the ``clock`` given at construction. That makes
 every behaviour scriptable frame by frame (tests/cases/*.cases.yaml).
 
-Per SYNC (cyclic synchronous semantics, one period of delay), the rig first advances the plant by
-one period with :attr:`Drive.torque_nm` and then calls :meth:`Drive.on_sync` with the sampled
-encoder; the drive then
+Per SYNC (cyclic synchronous semantics, one period of delay), the rig calls :meth:`Drive.on_sync`
+with the encoder sampled at that SYNC and afterwards advances the plant by one period with the
+:attr:`Drive.torque_nm` now active; the drive
 
 1. records the torque it applied during the period (0x6077) and the encoder (0x6064, 0x606C),
 2. checks its monitors (position limits, following error, over-torque, RPDO watchdog),
@@ -349,14 +349,23 @@ class Drive:
     # SYNC: sample, monitor, transmit, activate, control
 
     def on_sync(self, now: float, position_counts: int, velocity_cps: int) -> None:
-        """One SYNC, after the plant advanced one period with :attr:`torque_nm`."""
+        """One SYNC, with the encoder sampled at it: :meth:`sync_latch` then :meth:`sync_apply`."""
+        if self.sync_latch(now, position_counts, velocity_cps):
+            self.sync_apply()
+
+    def sync_latch(self, now: float, position_counts: int, velocity_cps: int) -> bool:
+        """The first half of a SYNC: latch the torque applied over the period that ends here
+        (0x6077) and the encoder (0x6064, 0x606C), run the monitors, send the synchronous TPDOs.
+        A rig with several drives latches all of them before any applies (each real drive sends
+        its TPDOs at once, in parallel with the others). False when NMT does not take part in
+        SYNC (stopped): then there is nothing to apply."""
         self.sync_count += 1
         self.torque_actual = int(round(self._torque_pm))
         self.position_actual = position_counts
         self.velocity_actual = velocity_cps
         nmt = self.nmt
         if nmt != cia402.HB_OPERATIONAL and nmt != cia402.HB_PRE_OPERATIONAL:
-            return
+            return False
         self._last_sync = now
         state = self.state
         torque_on = state == State.OPERATION_ENABLED or state == State.QUICK_STOP_ACTIVE
@@ -376,6 +385,13 @@ class Drive:
                 elif p.counter >= p.trans:
                     p.counter = 0
                     send(p.cob_id, p.pack(self))
+        return True
+
+    def sync_apply(self) -> None:
+        """The second half of a SYNC: activate the latched RPDO targets, compute the torque for
+        the next period, send the event TPDOs of what changed."""
+        nmt = self.nmt
+        if nmt == cia402.HB_OPERATIONAL:
             self._in_sync = True
             for p in self._sync_rpdos:
                 data = p.pending

@@ -2,11 +2,14 @@
 
 One python-can bus, one thread blocking in ``bus.recv(timeout)`` (never busy-waiting: that would
 starve a master in the same process through the GIL). Frames are dispatched by COB-ID through one
-dict; a SYNC advances the plant exactly one interpolation period with the torques that were
-active, samples every leg's encoder (``Scaling.length_to_counts``, velocity plus the rig's seeded
-noise ``rig.velocity_noise_mps``) and hands the samples to the drives, which send their TPDOs and
-activate their latched targets (:meth:`drives.cia402.Drive.on_sync`). The recv timeout doubles as
-the drives' timer: heartbeats and watchdogs run when their deadline passes, even with a silent bus.
+dict. A SYNC samples every leg's encoder (``Scaling.length_to_counts``, velocity plus the rig's
+seeded noise ``rig.velocity_noise_mps``); every drive latches its sample and sends its TPDOs
+(:meth:`drives.cia402.Drive.sync_latch`, all drives before any goes on, as real drives answer in
+parallel), then each activates its latched targets (``sync_apply``), and only then the plant
+advances exactly one interpolation period with the torques now active (:meth:`Rig.sync`). The
+recv timeout doubles as the drives' timer: heartbeats and watchdogs run when their deadline
+passes, even with a silent bus. The rig process freezes its garbage collector's heap after boot
+(:func:`run_rig`), so that a full collection cannot stall the drives for tens of milliseconds.
 
 All transport details stay behind ``can.Bus``: :func:`run_rig` opens whatever interface the
 configuration or the command line names.
@@ -15,6 +18,7 @@ configuration or the command line names.
 from __future__ import annotations
 
 import argparse
+import gc
 import logging
 import math
 import signal
@@ -174,8 +178,23 @@ class Rig:
         return on_sync
 
     def sync(self, cob: int | None = None) -> None:
-        """One SYNC: advance the plant one period, sample, let the drives run their cycle."""
+        """One SYNC, as a real drive handles it: latch the encoders (the plant state at this
+        SYNC), send the TPDOs and activate the latched targets first, then advance the plant one
+        period with the torques now active. The TPDOs leave before the plant's work, so the
+        master sees them within the transport's latency, not after the physics; the numbers are
+        the same as advancing at the start of the next SYNC (the torque activated at SYNC k
+        drives the interval up to SYNC k + 1 either way). A torque change between two SYNCs
+        (a fault, a quick stop) takes effect from the next SYNC: the plant's time step is the
+        drive's interpolation period."""
         drives = self.drives
+        counts, cps = self._sample()
+        now = self._clock()
+        # every drive's TPDOs first (real drives answer a SYNC in parallel), then each applies
+        # its latched targets
+        latched = [d for d, c, w in zip(drives, counts, cps)
+                   if (cob is None or d.sync_cob == cob) and d.sync_latch(now, c, w)]
+        for d in latched:
+            d.sync_apply()
         tq = self._torque
         for i, d in enumerate(drives):
             tq[i] = d.torque_nm
@@ -183,20 +202,16 @@ class Rig:
         self.plant.advance(tq, dt)
         self.cycles += 1
         self.sim_time_s += dt
+
+    def _sample(self) -> tuple[list[int], list[int]]:
+        """Every leg's encoder now: position counts and velocity counts/s (with the rig's
+        seeded velocity noise)."""
         sc = self.scaling
         counts = sc.length_to_counts(self.plant.leg_lengths()).tolist()
         v = self.plant.leg_velocities()
         if self.velocity_noise > 0.0:
-            v = v + self.velocity_noise * self._rng.standard_normal(len(drives))
-        cps = sc.velocity_to_counts_per_s(v).tolist()
-        now = self._clock()
-        if cob is None:
-            for d, c, w in zip(drives, counts, cps):
-                d.on_sync(now, c, w)
-        else:
-            for d, c, w in zip(drives, counts, cps):
-                if d.sync_cob == cob:
-                    d.on_sync(now, c, w)
+            v = v + self.velocity_noise * self._rng.standard_normal(len(self.drives))
+        return counts, sc.velocity_to_counts_per_s(v).tolist()
 
     def dispatch(self, msg: can.Message) -> None:
         """Handle one received frame (the receive thread calls this; tests may too)."""
@@ -226,7 +241,9 @@ class Rig:
     def boot(self) -> None:
         """Boot-up message of every drive (start() does this after the thread runs)."""
         with self.lock:
-            for d in self.drives:
+            counts = self.scaling.length_to_counts(self.plant.leg_lengths()).tolist()
+            for d, c in zip(self.drives, counts):
+                d.position_actual = c       # 0x6064 reads the encoder before the first SYNC
                 d.boot()
             self._build_table()
             self.poll()
@@ -374,9 +391,20 @@ def run_rig(cfg: "Config", interface: str, channel: str, single_cylinder: bool =
         for sig in (signal.SIGINT, signal.SIGTERM):
             previous[sig] = signal.signal(sig, lambda *_: stop.set())
     try:
-        with can.Bus(interface=interface, channel=channel,
-                     bitrate=int(cfg["can"]["bitrate"])) as bus:
+        try:
+            opened = can.Bus(interface=interface, channel=channel,
+                             bitrate=int(cfg["can"]["bitrate"]))
+        except (can.CanError, OSError, ValueError, ImportError) as exc:
+            from stewart_hil.errors import CommsError
+
+            raise CommsError(f"cannot open CAN bus interface={interface} channel={channel}: "
+                             f"{exc}") from exc
+        with opened as bus:
             rig = Rig(cfg, bus, single_cylinder=single_cylinder, lockstep=lockstep, plant=plant)
+            # everything built so far (MuJoCo, numpy, the drives) leaves the collector's scans:
+            # a full collection of this heap took ~20 ms, a dozen SYNC periods of silent drives
+            gc.collect()
+            gc.freeze()
             with rig:
                 d0 = rig.drives[0]
                 print(f"stewart-hil rig: {len(rig.drives)} drive(s), nodes "

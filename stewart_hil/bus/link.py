@@ -265,7 +265,12 @@ class CanLink:
             while True:
                 self.send(cob, data)
                 nxt += period_s
-                if self._hb_stop.wait(max(0.0, nxt - time.monotonic())):
+                now = time.monotonic()
+                if now > nxt:
+                    # this one went out late (the process starved): the next a period after it,
+                    # never a burst of back-to-back heartbeats to catch up
+                    nxt = now + period_s
+                if self._hb_stop.wait(max(0.0, nxt - now)):
                     return
 
         self._hb_thread = threading.Thread(target=run, name="can-master-heartbeat", daemon=True)

@@ -1,13 +1,21 @@
 """Recording every CAN frame of a run in a standard python-can log format, and replaying it.
 
 The recorder sits on the master's single send path and its single receive dispatch. In the hot
-path it only appends a tuple ``(timestamp, can_id, data, is_rx)`` to a deque (about 0.2 us); a
-background thread turns the tuples into :class:`can.Message` objects and hands them to the
-python-can writer (``can.ASCWriter`` for ``.asc``, ``can.CanutilsLogWriter`` for candump ``.log``,
-``can.BLFWriter`` for ``.blf``, chosen by ``can.log_format``) in small batches, yielding the GIL
-between batches. With ``flush_s = 0`` everything is written at :meth:`Recorder.close` instead
-(lockstep benchmarks). :meth:`Recorder.close` is idempotent, runs from ``DriveInterface.close`` on
-every exit path, and is also registered with :mod:`atexit` as a backstop.
+path it only appends a tuple ``(timestamp, can_id, data, is_rx)`` to a deque (about 0.2 us).
+
+With ``flush_s > 0`` (runs) a background thread spools the frames every ``flush_s`` to
+``<log>.spool``, a flat binary file of fixed 22-byte records (:data:`SPOOL`), in batches of
+:data:`_BATCH` frames between GIL yields: about 1 us of Python per frame, so the control thread
+never waits long for the GIL (formatting an ASC line costs 7.5 us per frame and, done during the
+run, held the GIL in bursts that made real-time cycles late). :meth:`Recorder.close` spools the
+rest and converts the spool into the python-can writer's format (``can.ASCWriter`` for ``.asc``,
+``can.CanutilsLogWriter`` for candump ``.log``, ``can.BLFWriter`` for ``.blf``, chosen by
+``can.log_format``), then removes the spool. A process killed before its close leaves the spool,
+complete up to the last flush: ``python -m stewart_hil.bus.trace SPOOL [asc|log|blf]`` converts it.
+
+With ``flush_s = 0`` (lockstep benchmarks, tests) the frames stay in memory and are written at
+close. :meth:`Recorder.close` is idempotent, runs from ``DriveInterface.close`` on every exit
+path, and is also registered with :mod:`atexit` as a backstop.
 
 :func:`replay` reads such a log back (``can.LogReader``, so any log a CAN tool wrote works too) and
 recovers per cycle (one row per SYNC) the leg lengths from the position TPDOs and the commanded
@@ -19,11 +27,13 @@ from __future__ import annotations
 import atexit
 import collections
 import logging
+import struct
+import sys
 import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Iterator
 
 import can
 import numpy as np
@@ -39,7 +49,11 @@ if TYPE_CHECKING:
 logger = logging.getLogger(__name__)
 
 SUFFIX = {"asc": ".asc", "log": ".log", "blf": ".blf"}
-_BATCH = 256  # frames written between two GIL yields of the writer thread
+_BATCH = 64  # frames spooled between two GIL yields of the writer thread (about 60 us)
+#: one spooled frame: timestamp (s), arbitration id, dlc, flags (SPOOL_*), 8 data bytes
+SPOOL = struct.Struct("<dIBB8s")
+SPOOL_RX, SPOOL_EXTENDED, SPOOL_REMOTE, SPOOL_ERROR = 1, 2, 4, 8
+SPOOL_SUFFIX = ".spool"
 
 
 def log_path_for(path: str | Path, fmt: str) -> Path:
@@ -49,8 +63,76 @@ def log_path_for(path: str | Path, fmt: str) -> Path:
     return p if p.suffix == suffix else p.with_name(p.name + suffix)
 
 
+def _pack(item: "tuple[float, int, bytes, bool] | can.Message") -> bytes:
+    if isinstance(item, can.Message):
+        flags = ((SPOOL_RX if item.is_rx else 0) | (SPOOL_EXTENDED if item.is_extended_id else 0)
+                 | (SPOOL_REMOTE if item.is_remote_frame else 0)
+                 | (SPOOL_ERROR if item.is_error_frame else 0))
+        return SPOOL.pack(item.timestamp, item.arbitration_id, item.dlc, flags,
+                          bytes(item.data))
+    ts, can_id, data, is_rx = item
+    return SPOOL.pack(ts, can_id, len(data), SPOOL_RX if is_rx else 0, data)
+
+
+def _message(item: "tuple[float, int, bytes, bool] | can.Message") -> can.Message:
+    if isinstance(item, can.Message):
+        return item
+    ts, can_id, data, is_rx = item
+    return can.Message(timestamp=ts, arbitration_id=can_id, data=data, is_extended_id=False,
+                       is_rx=is_rx)
+
+
+def read_spool(path: str | Path) -> Iterator[can.Message]:
+    """The frames of a spool file, in order (a truncated last record is ignored)."""
+    size = SPOOL.size
+    with open(path, "rb") as fh:
+        while True:
+            chunk = fh.read(size * 4096)
+            if not chunk:
+                return
+            whole = len(chunk) - len(chunk) % size
+            for ts, cid, dlc, flags, data in SPOOL.iter_unpack(chunk[:whole]):
+                remote = bool(flags & SPOOL_REMOTE)
+                yield can.Message(timestamp=ts, arbitration_id=cid,
+                                  is_extended_id=bool(flags & SPOOL_EXTENDED),
+                                  is_remote_frame=remote,
+                                  is_error_frame=bool(flags & SPOOL_ERROR),
+                                  is_rx=bool(flags & SPOOL_RX), dlc=dlc,
+                                  data=None if remote else data[:dlc])
+            if whole < len(chunk):
+                return
+
+
+def convert_spool(spool: str | Path, fmt: str = "asc", channel: str = "can0",
+                  out: str | Path | None = None) -> Path:
+    """Write the frames of ``spool`` as a python-can log of ``fmt``; returns its path."""
+    spool = Path(spool)
+    if out is None:
+        name = spool.name[:-len(SPOOL_SUFFIX)] if spool.name.endswith(SPOOL_SUFFIX) \
+            else spool.name + ".converted"
+        out = spool.with_name(name)
+    path = log_path_for(out, fmt)
+    writer = _open_writer(path, fmt, channel)
+    try:
+        for msg in read_spool(spool):
+            writer.on_message_received(msg)
+    finally:
+        writer.stop()
+    return path
+
+
+def _open_writer(path: Path, fmt: str, channel: str) -> Any:
+    kwargs: dict[str, Any] = {}
+    if fmt == "log":
+        # candump interface name: the configured channel if it looks like one
+        kwargs["channel"] = channel if channel.replace("-", "").replace("_", "").isalnum() \
+            else "can0"
+    return can.Logger(str(path), **kwargs)
+
+
 class Recorder:
-    """Appends frames in the hot path; writes them on a background thread or at close."""
+    """Appends frames in the hot path; spools them on a background thread (converted at close)
+    or keeps them for close."""
 
     def __init__(self, path: str | Path, fmt: str = "asc", channel: str = "can0",
                  flush_s: float = 0.5) -> None:
@@ -58,23 +140,25 @@ class Recorder:
             raise ValueError(f"unknown log format {fmt!r} (asc, log, blf)")
         self.path = log_path_for(path, fmt)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        kwargs: dict[str, Any] = {}
-        if fmt == "log":
-            # candump interface name: the configured channel if it looks like one
-            kwargs["channel"] = channel if channel.replace("-", "").replace("_", "").isalnum() \
-                else "can0"
-        self._writer = can.Logger(str(self.path), **kwargs)
+        self.fmt = fmt
+        self.channel = channel
+        self._writer = _open_writer(self.path, fmt, channel)
         self._queue: collections.deque[tuple[float, int, bytes, bool] | can.Message] = \
             collections.deque()
         #: hot path: ``record(timestamp, can_id, data, is_rx)``
         self.record = self._append
+        #: frames written (spooled or, without a spool, written to the log)
         self.frames = 0
         self._lock = threading.Lock()  # one drainer at a time
         self._closed = False
         self._error: BaseException | None = None
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
+        self.spool_path: Path | None = None
+        self._spool: Any = None
         if flush_s > 0:
+            self.spool_path = self.path.with_name(self.path.name + SPOOL_SUFFIX)
+            self._spool = open(self.spool_path, "wb")
             self._thread = threading.Thread(target=self._run, args=(flush_s,),
                                             name="can-log-writer", daemon=True)
             self._thread.start()
@@ -97,20 +181,25 @@ class Recorder:
             if self._error is not None:
                 q.clear()
                 return
-            write = self._writer.on_message_received
+            spool = self._spool
             n = 0
             try:
-                while q:
-                    item = q.popleft()
-                    if isinstance(item, can.Message):
-                        write(item)
-                    else:
-                        ts, can_id, data, is_rx = item
-                        write(can.Message(timestamp=ts, arbitration_id=can_id, data=data,
-                                          is_extended_id=False, is_rx=is_rx))
-                    n += 1
-                    if yield_gil and n % _BATCH == 0:
-                        time.sleep(0)
+                if spool is not None:
+                    pack = _pack
+                    while q:
+                        batch = []
+                        while q and len(batch) < _BATCH:
+                            batch.append(pack(q.popleft()))
+                        spool.write(b"".join(batch))
+                        n += len(batch)
+                        if yield_gil:
+                            time.sleep(0)
+                    spool.flush()
+                else:
+                    write = self._writer.on_message_received
+                    while q:
+                        write(_message(q.popleft()))
+                        n += 1
             except Exception as exc:  # disk full, ...: keep the run going, report at close
                 self._error = exc
                 logger.error("CAN log %s: writing failed: %s", self.path, exc)
@@ -122,7 +211,8 @@ class Recorder:
             self._drain(yield_gil=False)
 
     def close(self) -> None:
-        """Write the rest, close the file. Idempotent. Raises the writer's error, if any."""
+        """Write the rest, convert the spool into the log, close the file. Idempotent. Raises
+        the writer's error, if any (the spool is then kept)."""
         if self._closed:
             return
         self._closed = True
@@ -131,12 +221,25 @@ class Recorder:
         if self._thread is not None:
             self._thread.join()
         self._drain(yield_gil=False)
+        if self._spool is not None:
+            try:
+                self._spool.close()
+                if self._error is None:
+                    write = self._writer.on_message_received
+                    for msg in read_spool(self.spool_path):  # type: ignore[arg-type]
+                        write(msg)
+            except Exception as exc:
+                self._error = self._error or exc
         try:
             self._writer.stop()
         except Exception as exc:
             self._error = self._error or exc
         if self._error is not None:
-            raise OSError(f"CAN log {self.path}: {self._error}") from self._error
+            keep = f" (frames kept in {self.spool_path})" if self.spool_path is not None and \
+                self.spool_path.exists() else ""
+            raise OSError(f"CAN log {self.path}: {self._error}{keep}") from self._error
+        if self.spool_path is not None:
+            self.spool_path.unlink(missing_ok=True)
 
     def __enter__(self) -> "Recorder":
         return self
@@ -220,3 +323,22 @@ def replay(path: str | Path, cfg: "Config", layout: PdoLayout | None = None) -> 
     lengths = np.where(np.asarray(have, dtype=bool).reshape(-1, n),
                        scaling.counts_to_length(c), np.nan)
     return Replay(lengths, c, np.asarray(torque, dtype=float).reshape(-1, n), frames, ignored)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m stewart_hil.bus.trace SPOOL [asc|log|blf]``: convert a spool left behind."""
+    args = sys.argv[1:] if argv is None else argv
+    if not args or len(args) > 2 or (len(args) == 2 and args[1] not in SUFFIX):
+        print("usage: python -m stewart_hil.bus.trace SPOOL [asc|log|blf]", file=sys.stderr)
+        return 2
+    try:
+        out = convert_spool(args[0], args[1] if len(args) == 2 else "asc")
+    except OSError as exc:
+        print(f"stewart_hil.bus.trace: {args[0]}: {exc}", file=sys.stderr)
+        return 1
+    print(out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -173,6 +173,11 @@ class Controller:
         return {"name": self.name, **self.ctx.describe()}
 
 
+class UnstableLoop(ValueError):
+    """The law's gains cannot be stable at the configured period (make_controller turns it into
+    a ConfigError naming run.period_s)."""
+
+
 class _Robust(Controller):
     """The robust term u2 of eq. (27) with rho_1 = rho0 + rho_e ||e|| and the boundary layer
     eps_eff = max(eps_1, rho_1^2 / (fraction x D_limit)) (see control/stability.py)."""
@@ -192,6 +197,11 @@ class _Robust(Controller):
         self.d_limit_si = min(gain_limit(ctx.mode_mass_kg, ctx.period_s, ctx.filter_kind,
                                          ctx.filter_bandwidth_hz, s1, kp, kv, ctx.delay_cycles)
                               for s1, kp, kv in sorted(legs))
+        if self.d_limit_si <= 0.0:
+            raise UnstableLoop(
+                f"{ctx.period_s * 1e3:g} ms: the sampled loop of the {type(self).__name__} gains "
+                f"(Kp, Kv, S1) with the one-period actuation delay is unstable even without the "
+                f"robust term; use a shorter period or lower gains")
         f = st.layer_gain_fraction
         # rho^2 / eps_eff <= f D_limit (SI); eps in N x robust unit / s: D_si = rho^2/(eps u_r)
         self.inv_d_cap = 1.0 / (f * self.d_limit_si * ctx.robust_length_m) if f > 0 else 0.0
@@ -427,7 +437,10 @@ def make_controller(name: str, cfg: "Config", model: "Model | None" = None) -> C
         cls = CONTROLLERS[name]
     except KeyError:
         raise ValueError(f"unknown controller {name!r} (choose {', '.join(CONTROLLERS)})") from None
-    return cls.from_config(cfg, model)  # type: ignore[attr-defined, no-any-return]
+    try:
+        return cls.from_config(cfg, model)  # type: ignore[attr-defined, no-any-return]
+    except UnstableLoop as exc:
+        raise cfg.error("run.period_s", f"{name} at {exc}") from None
 
 
 __all__ = ["CONTROLLERS", "Controller", "FrictionLaw", "PIDJSC", "RECORD_FIELDS", "RJSC",

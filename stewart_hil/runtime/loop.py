@@ -108,7 +108,8 @@ class RunOptions:
     live: bool = False
     max_cycles: int | None = None      # stop (smoothly) after this many cycles: tests, benches
     hold_s: float = 0.1                # hold after the stop ramp before disabling
-    tpdo_wait_fraction: float = 0.6    # real time: wait for TPDOs up to this fraction of T
+    #: real time: wait for the TPDOs up to this fraction of T (None: run.tpdo_wait_fraction)
+    tpdo_wait_fraction: float | None = None
     handle_signals: bool = True
     plots: bool = True
     fault_hook: Callable[[int], None] | None = None   # called every cycle (fault campaigns)
@@ -165,6 +166,7 @@ class _Cycle:
         self.row_pending = False
         self.sync0 = 0          # hw.cycle before the first loop cycle
         self.moving = False     # the drives are enabled (or a dry run has begun its motion)
+        self.pacer: Pacer | None = None   # real time: its count of skipped deadlines
 
 
 def _default_out_dir(cfg: "Config", opts: RunOptions) -> Path:
@@ -186,13 +188,14 @@ def run(cfg: "Config", opts: RunOptions, *, bus: "can.BusABC | None" = None,
     from stewart_hil.bus.hardware import DriveInterface
     from stewart_hil.control.laws import make_controller
     from stewart_hil.model import Model, forward_kinematics
-    from stewart_hil.trajectory import Sequence, load_trajectory, move, prepare, stop_from
+    from stewart_hil.trajectory import load_trajectory, move, prepare, stop_from
+    from stewart_hil.trajectory.table import concat
 
     period = float(cfg["run"]["period_s"])
     model = Model.from_config(cfg)
     # -- everything checked before anything moves ---------------------------------------------
     motion = load_trajectory(opts.trajectory, cfg)
-    prepare(motion, cfg, model)                      # the motion itself within the workspace
+    motion_table = prepare(motion, cfg, model)       # the motion itself within the workspace
     controller = make_controller(opts.controller, cfg, model)
     injectors = list(opts.injectors)
     own_bus = None
@@ -246,12 +249,12 @@ def run(cfg: "Config", opts: RunOptions, *, bus: "can.BusABC | None" = None,
         echo("initial pose     " + " ".join(f"{v:.3f}" for v in pose_to_report(q0))
              + "  (mm, deg)")
         move_s = float(cfg["run"]["move_to_start_s"])
-        full = Sequence([move(q0, motion.start_pose, move_s), motion],
-                        name=f"{motion.name} with move-to-start")
         # the move is workspace-checked too, against the bare limits: it starts where the
-        # platform happens to rest, which may be inside the motion's margin
+        # platform happens to rest, which may be inside the motion's margin. Only the move is
+        # computed here (the drives' heartbeat consumers run from now on: no long computation)
         bare = cfg.with_overrides(["control.workspace.leg_margin_m=0"])
-        table = prepare(full, bare, model)
+        table = concat(prepare(move(q0, motion.start_pose, move_s), bare, model), motion_table,
+                       name=f"{motion.name} with move-to-start")
         controller.reset(table, y0=y0)
         n_cycles = len(table) if opts.max_cycles is None else min(len(table), opts.max_cycles)
         stop_n = int(math.ceil(float(cfg["run"]["stop_ramp_s"]) / period))
@@ -427,12 +430,15 @@ def _final_states(hw: Any, problems: list[str]) -> dict[str, str | None]:
         if any(p.startswith(f"node {n}:") for p in problems):
             out[str(n)] = None
             continue
-        try:
-            sw = hw.commissioner.read(n, cia402.OD_STATUSWORD, 0, "u16", "statusword")
+        out[str(n)] = None
+        for _attempt in range(2):      # one retry: a loaded host can miss one SDO timeout
+            try:
+                sw = hw.commissioner.read(n, cia402.OD_STATUSWORD, 0, "u16", "statusword")
+            except (StewartError, OSError):
+                continue
             st = cia402.decode_state(sw)
             out[str(n)] = st.name if st is not None else f"0x{sw:04X}"
-        except (StewartError, OSError):
-            out[str(n)] = None
+            break
     return out
 
 
@@ -446,7 +452,8 @@ def _cycle_loop(cfg: "Config", opts: RunOptions, hw: Any, controller: Any, model
     period = float(cfg["run"]["period_s"])
     lockstep = opts.lockstep
     late_limit = float(cfg["run"]["late_fraction"]) * period
-    wait_rt = opts.tpdo_wait_fraction * period
+    wait_rt = (opts.tpdo_wait_fraction if opts.tpdo_wait_fraction is not None
+               else float(cfg["run"]["tpdo_wait_fraction"])) * period
     first_s, gap_s = opts.lockstep_first_s, opts.lockstep_gap_s
     stale_limit = int(cfg["can"]["stale_cycles"])
     enabled = not opts.dry_run
@@ -456,9 +463,12 @@ def _cycle_loop(cfg: "Config", opts: RunOptions, hw: Any, controller: Any, model
     counters = hw.link.counters
     monitor.arm(y0, counters.tx_errors, counters.bad_length + counters.unknown_id)
     pacer = Pacer(period, float(cfg["run"]["spin_s"]))
+    if not lockstep:
+        cyc.pacer = pacer
     q_prev = q0.copy()
     zeros = np.zeros(N_LEGS)
-    motion_start = int(round(float(cfg["run"]["move_to_start_s"]) / period))
+    # the first row of the motion (the move's table minus its end point: trajectory.table.concat)
+    motion_start = int(math.ceil(float(cfg["run"]["move_to_start_s"]) / period - 1e-9))
     k = 0                 # row of the active table
     stopping = False      # smooth stop (ramp, hold)
     safe = False          # safe stop (quick stop, zero torque)
@@ -684,6 +694,9 @@ def _summary(cfg: "Config", opts: RunOptions, hw: Any, controller: Any, record: 
         "late_cycles": int(np.sum(lat > late_limit)) if not opts.lockstep else 0,
         "late_limit_us": late_limit * 1e6,
         "overruns": int(np.sum(cyc_s > period)) if not opts.lockstep else 0,
+        # deadlines the pacer skipped after an overrun of more than a period (no SYNC was sent
+        # for them, so they have no row and no lateness)
+        "skipped_deadlines": int(cyc.pacer.skipped) if cyc.pacer is not None else 0,
     }
     ages = np.nan_to_num(record.cols("age"), nan=0.0)
     flags = np.nan_to_num(record.col("flags"), nan=0.0).astype(np.int64)

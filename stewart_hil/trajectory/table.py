@@ -57,6 +57,21 @@ class Table:
         return min(max(k, 0), len(self) - 1)
 
 
+def concat(first: Table, second: Table, name: str = "") -> Table:
+    """``first`` up to (not including) its last row, then ``second``: the end point of the first
+    is the start of the second (a move to the start of a motion), so the second's rows, already
+    computed and checked, are reused as they are and shifted to follow on the same time grid."""
+    if abs(first.period - second.period) > 1e-15:
+        raise ValueError(f"tables of different periods ({first.period} s, {second.period} s)")
+    n1 = len(first) - 1
+    fields = ("q_d", "q_d_dot", "q_d_ddot", "y_d", "y_d_dot", "y_d_ddot", "M0", "C0", "G0",
+              "J", "F_L", "window")
+    parts = {f: np.concatenate([getattr(first, f)[:n1], getattr(second, f)]) for f in fields}
+    n = n1 + len(second)
+    return Table(period=first.period, t=float(first.t[0]) + np.arange(n) * first.period,
+                 name=name, **parts)
+
+
 def tabulate(motion: Motion, model: Model, period: float, *, name: str | None = None) -> Table:
     """Sample ``motion`` at ``t_k = k * period`` for k = 0 .. ceil(duration / period) (the last
     row is at or after the end, holding the end point) and compute the nominal terms.

@@ -2,13 +2,17 @@
 """Real-time runs of the controller process against the virtual rig: SYNC lateness, late cycles,
 controller CPU; the rig in the master's process and the rig as a second process.
 
-    .venv/bin/python tools/bench/loop.py [--seconds 60] [--only inprocess|two_process]
+    .venv/bin/python tools/bench/loop.py [--seconds 60] [--only platform|inprocess|two_process]
         [--keep DIR] [--rig-cpu auto|none|N] [--rig-fifo PRIO] [--master-fifo PRIO] [--set K=V]
 
-Prints one JSON object. Both cases run the paper's roll motion (7 deg, 0.3 Hz, as
-config/trajectories/roll.yaml, with enough periods) with RJTSC in real time at ``run.period_s``
-(1.57 ms) for ``--seconds`` of loop time (``--cycles``), one after the other, each as
-subprocesses exactly as a user starts them:
+Prints one JSON object. ``platform`` comes first: the run's own pacing (``Pacer``, the same
+SCHED_FIFO / affinity / locked memory / GC settings) with no work at all, for the same time, as
+cyclictest does: the lateness this machine imposes on any loop, the floor under the two real
+cases (measured on this shared VM: a bare SCHED_FIFO sleep is sometimes 7-20 ms late, which no
+software in the process can avoid). The two real cases run the paper's roll motion (7 deg,
+0.3 Hz, as config/trajectories/roll.yaml, with enough periods) with RJTSC in real time at
+``run.period_s`` (1.57 ms) for ``--seconds`` of loop time (``--cycles``), one after the other,
+each as subprocesses exactly as a user starts them:
 
 - ``inprocess``: ``stewart-hil sim --realtime``: the rig in the master's process on python-can's
   ``virtual`` interface (one GIL for master, drives and plant).
@@ -285,6 +289,47 @@ def _may_fifo() -> bool:
     return soft > 0
 
 
+PLATFORM = r"""
+import json, os, sys, time
+sys.path.insert(0, sys.argv[4])
+from stewart_hil.runtime.pacing import Pacer, apply_realtime
+from stewart_hil.config import load_config
+cfg = load_config()
+rt = apply_realtime(cfg["run"]["realtime"])
+period, seconds, spin = float(sys.argv[1]), float(sys.argv[2]), float(sys.argv[3])
+n = int(round(seconds / period))
+late = [0.0] * n
+p = Pacer(period, spin)
+p.start()
+for k in range(n):
+    late[k] = p.wait()[1]
+print(json.dumps({"lateness_s": late, "skipped": p.skipped,
+                  "realtime": {k: v["applied"] for k, v in rt.items.items()}}))
+"""
+
+
+def platform_case(seconds: float, period: float, spin: float, late_limit: float
+                  ) -> dict[str, Any]:
+    """The machine's own limit: the run's pacing (Pacer, the same real-time settings) with no
+    work at all, cyclictest-style: what any loop in this process could hold on this machine."""
+    load = round(os.getloadavg()[0], 2)
+    out = subprocess.run([sys.executable, "-c", PLATFORM, str(period), str(seconds), str(spin),
+                          str(ROOT)], capture_output=True, text=True, timeout=seconds * 3 + 60)
+    if out.returncode != 0:
+        return {"error": out.stderr.strip().splitlines()[-1:] or ["failed"]}
+    d = json.loads(out.stdout)
+    lat = [x * 1e6 for x in d["lateness_s"]]
+    lat_sorted = sorted(lat)
+
+    def pct(q: float) -> float:
+        return round(lat_sorted[min(len(lat) - 1, int(q / 100.0 * len(lat)))], 3)
+    n_late = sum(1 for x in lat if x > late_limit * 1e6)
+    return {"load_before": load, "cycles": len(lat), "late_cycles": n_late,
+            "late_fraction": round(n_late / len(lat), 6), "lateness_p50_us": pct(50),
+            "lateness_p99_us": pct(99), "lateness_max_us": round(max(lat), 3),
+            "skipped_deadlines": d["skipped"], "realtime": d["realtime"]}
+
+
 def preexec(cpu: int | None, fifo: int | None):  # -> callable for Popen, or None
     if cpu is None and fifo is None:
         return None
@@ -300,7 +345,7 @@ def preexec(cpu: int | None, fifo: int | None):  # -> callable for Popen, or Non
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=60.0, help="loop time per case (60)")
-    ap.add_argument("--only", choices=("inprocess", "two_process"))
+    ap.add_argument("--only", choices=("platform", "inprocess", "two_process"))
     ap.add_argument("--keep", metavar="DIR", help="keep the run directories and logs here")
     ap.add_argument("--rig-cpu", default="auto",
                     help="pin the rig process to this CPU; auto: one not in "
@@ -351,6 +396,9 @@ def main() -> int:
         write_trajectory(traj, args.seconds, cfg)
         common = ["--trajectory", str(traj), "--controller", "RJTSC", "--realtime",
                   "--cycles", str(cycles), "--no-live", *sets]
+        if args.only in (None, "platform"):
+            result["platform"] = platform_case(args.seconds, period, float(cfg["run"]["spin_s"]),
+                                               float(cfg["run"]["late_fraction"]) * period)
         if args.only in (None, "inprocess"):
             result["inprocess"] = run_case(
                 "inprocess", [str(EXE), "sim", *common, "--out", str(out / "inprocess")],
