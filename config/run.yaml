@@ -9,6 +9,9 @@ run:
     sched_fifo_priority: 80    # applied when permitted
     cpu_affinity: [1]          # applied when permitted
     lock_memory: true
+    # GIL hand-over (sys.setswitchinterval): how long another thread of this process (the
+    # in-process rig, the CAN log writer) may keep the control thread waiting for the GIL
+    switch_interval_s: 0.0005
   move_to_start_s: 2.0         # smooth move from the measured pose to the trajectory start
   stop_ramp_s: 0.5             # smooth ramp to hold at the end or on a stop request
   out_dir: runs

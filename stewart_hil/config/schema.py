@@ -99,6 +99,7 @@ RULES: dict[str, Rule] = {
     "run.late_fraction": FRACTION,
     "run.tpdo_wait_fraction": Rule(ge=0.0, le=0.9),
     "run.realtime.sched_fifo_priority": Rule(ge=1, le=99),
+    "run.realtime.switch_interval_s": Rule(ge=1e-6, le=0.1),
     "run.realtime.cpu_affinity": Rule(any_length=True),
     "run.realtime.cpu_affinity.*": Rule(ge=0, le=4096),
     "run.*_s": Rule(ge=0.0, le=3600.0),

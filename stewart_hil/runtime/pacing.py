@@ -95,8 +95,9 @@ def apply_realtime(settings: dict[str, Any], enable: bool = True) -> RealtimeRep
     gc.freeze()
     gc.disable()
     rep.add("gc", True, "collected, frozen and disabled inside the loop")
-    sys.setswitchinterval(0.0005)
-    rep.add("switch_interval", True, "GIL switch interval 0.5 ms")
+    si = float(settings.get("switch_interval_s", 0.0005))
+    sys.setswitchinterval(si)
+    rep.add("switch_interval", True, f"GIL switch interval {si * 1e6:g} us")
     return rep
 
 
