@@ -24,3 +24,9 @@ cylinder:
       viscous_lo_ns_per_m: 100.0
       viscous_hi_ns_per_m: 200.0
     fit: {}                    # statistics of an identification (friction.yaml): free-form
+    # Optional per-leg laws (per-cylinder identification, `identify-friction --cylinders all`):
+    # empty = the law above for every leg; else exactly one entry per can.node_ids, in that
+    # order, each {coulomb_offset_n, coulomb_load_slope, viscous_ns_per_m, bounds: {the four
+    # keys above}}. When given, the controllers use these (fair start and both estimators' sets
+    # per leg) and the law above is only the summary across legs (docs/control.md).
+    legs: []

@@ -42,6 +42,9 @@ identify:
     min_velocity_mps: 0.009    # points slower than this are not fitted (low-speed regime)
     confidence: 0.95           # confidence level of the reported intervals
     bound_sigma: 3.0           # moving bounds cover the fit's k-sigma prediction band
+    # The bounds must hold the fit's band also at the platform's static leg load (|G1| at home,
+    # ~43 N, below the lightest weight's load): the estimator uses them there.
+    bounds_at_static_load: true
   limits:
     torque_fraction: 0.9       # a stroke may need at most this fraction of the peak torque
     friction_margin: 1.5       # prior friction (cylinder.friction, upper bounds) x this, for the check

@@ -41,6 +41,13 @@ RULES: dict[str, Rule] = {
     "cylinder.friction.bounds.*": Rule(ge=0.0, le=1e6),
     "cylinder.friction.fit": Rule(any_type=True),
     "cylinder.friction.fit.*": Rule(any_type=True),
+    # --- per-leg friction laws (issue 6; checked by _check_friction_legs) ---
+    "cylinder.friction.legs": Rule(any_type=True),
+    "cylinder.friction.legs.*.coulomb_offset_n": Rule(ge=0.0, le=1e5),
+    "cylinder.friction.legs.*.coulomb_load_slope": Rule(ge=0.0, le=10.0),
+    "cylinder.friction.legs.*.viscous_ns_per_m": Rule(ge=0.0, le=1e6),
+    "cylinder.friction.legs.*.bounds.*": Rule(ge=0.0, le=1e6),
+    # --- end per-leg friction laws ---
     # rig
     "rig.mass_kg": Rule(gt=0.0, le=1e5),
     "rig.inertia_kgm2.*": Rule(gt=0.0, le=1e5),
@@ -215,6 +222,43 @@ def _check_friction_bounds(cfg: Config) -> None:
                         f"[{b['viscous_lo_ns_per_m']}, {b['viscous_hi_ns_per_m']}]")
 
 
+# --- per-leg friction laws (issue 6: cylinder.friction.legs, docs/control.md) ---
+_LEG_TEMPLATE = {"coulomb_offset_n": 0.0, "coulomb_load_slope": 0.0, "viscous_ns_per_m": 0.0,
+                 "bounds": {"coulomb_slope_lo": 0.0, "coulomb_slope_hi": 0.0,
+                            "viscous_lo_ns_per_m": 0.0, "viscous_hi_ns_per_m": 0.0}}
+
+
+def _check_friction_legs(cfg: Config) -> None:
+    """``cylinder.friction.legs``: empty (one law for all legs) or exactly one law per entry of
+    ``can.node_ids``, each with the keys of the one law (no ``fit``), its values inside its
+    bounds. Normalises the numbers to floats in place."""
+    from stewart_hil.config.loader import validate_tree
+
+    key = "cylinder.friction.legs"
+    legs = cfg["cylinder"]["friction"]["legs"]
+    if not isinstance(legs, list):
+        raise cfg.error(key, f"expected a list (one law per can.node_ids entry), got "
+                             f"{type(legs).__name__}")
+    if not legs:
+        return
+    n = len(cfg["can"]["node_ids"])
+    if len(legs) != n:
+        raise cfg.error(key, f"expected {n} entries (one per can.node_ids), got {len(legs)}")
+    out = []
+    for i, leg in enumerate(legs):
+        k = f"{key}.{i}"
+        g = validate_tree(leg, _LEG_TEMPLATE, k, cfg.sources, cfg.source_of(k), RULES)
+        b = g["bounds"]
+        for lo, val, hi in (("coulomb_slope_lo", "coulomb_load_slope", "coulomb_slope_hi"),
+                            ("viscous_lo_ns_per_m", "viscous_ns_per_m", "viscous_hi_ns_per_m")):
+            if not b[lo] <= g[val] <= b[hi]:
+                raise cfg.error(f"{k}.bounds.{lo}", f"{val} {g[val]} lies outside the bounds "
+                                                    f"[{b[lo]}, {b[hi]}]")
+        out.append(g)
+    cfg["cylinder"]["friction"]["legs"] = out
+# --- end per-leg friction laws ---
+
+
 def _check_motor(cfg: Config) -> None:
     m = cfg["cylinder"]["motor"]
     if m["peak_torque_nm"] < m["rated_torque_nm"]:
@@ -256,5 +300,6 @@ def _check_faults(cfg: Config) -> None:
     check_config(cfg)
 
 
-CHECKS: list[CheckFn] = [_check_geometry, _check_friction_bounds, _check_motor, _check_rig,
+CHECKS: list[CheckFn] = [_check_geometry, _check_friction_bounds, _check_friction_legs,
+                         _check_motor, _check_rig,
                          _check_can, _check_drive, _check_faults]

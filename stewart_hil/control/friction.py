@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -67,22 +68,69 @@ def sign_band(v: F64, band: float, out: F64) -> F64:
     return out
 
 
-@dataclass(frozen=True)
+LAW_FIELDS = ("coulomb_offset_n", "coulomb_load_slope", "slope_lo", "slope_hi",
+              "viscous_ns_per_m", "viscous_lo", "viscous_hi")
+
+
+@dataclass(frozen=True, eq=False)
 class FrictionLaw:
     """The nominal (identified) friction law of the cylinder, eqs. (2)-(3) and section 4.1:
     Fc = offset + slope |F_L| within [offset + slope_lo |F_L|, offset + slope_hi |F_L|],
-    viscous Fv within [fv_lo, fv_hi]. N, N s/m."""
+    viscous Fv within [fv_lo, fv_hi]. N, N s/m.
 
-    coulomb_offset_n: float
-    coulomb_load_slope: float
-    slope_lo: float
-    slope_hi: float
-    viscous_ns_per_m: float
-    viscous_lo: float
-    viscous_hi: float
+    Every field is either one number (one law for every leg, the paper's protocol) or an array
+    with one value per leg (per-cylinder identification, ``cylinder.friction.legs``): the
+    estimator's arithmetic broadcasts either way. :meth:`from_legs` builds the per-leg form."""
+
+    coulomb_offset_n: float | F64
+    coulomb_load_slope: float | F64
+    slope_lo: float | F64
+    slope_hi: float | F64
+    viscous_ns_per_m: float | F64
+    viscous_lo: float | F64
+    viscous_hi: float | F64
+
+    def __post_init__(self) -> None:
+        vals = [np.asarray(getattr(self, k), dtype=float) for k in LAW_FIELDS]
+        if any(v.ndim > 0 for v in vals):
+            n = max(v.size for v in vals)
+            for k, v in zip(LAW_FIELDS, vals):
+                if v.ndim > 1 or v.size not in (1, n):
+                    raise ValueError(f"FrictionLaw.{k}: expected one value or {n}, got shape "
+                                     f"{v.shape}")
+                object.__setattr__(self, k, np.broadcast_to(v.reshape(-1), (n,)).copy())
+        else:
+            for k, v in zip(LAW_FIELDS, vals):
+                object.__setattr__(self, k, float(v))
+
+    @staticmethod
+    def from_legs(legs: "list[FrictionLaw]") -> "FrictionLaw":
+        """One law per leg (scalar laws) as a per-leg law."""
+        return FrictionLaw(*(np.array([float(getattr(g, k)) for g in legs]) for k in LAW_FIELDS))
+
+    @property
+    def per_leg(self) -> bool:
+        return np.ndim(self.coulomb_offset_n) > 0
+
+    def leg(self, i: int) -> "FrictionLaw":
+        """Leg i's law (the law itself if it is one for all legs)."""
+        if not self.per_leg:
+            return self
+        return FrictionLaw(*(float(getattr(self, k)[i]) for k in LAW_FIELDS))
 
     def coulomb(self, load_n: ArrayLike) -> F64:
         return self.coulomb_offset_n + self.coulomb_load_slope * np.abs(np.asarray(load_n, float))
+
+    def describe(self) -> dict[str, Any]:
+        """For records (compare.json): the law, per leg when it is per leg."""
+        def val(x: Any) -> Any:
+            return np.asarray(x).tolist()
+        return {"per_leg": self.per_leg,
+                "coulomb_offset_n": val(self.coulomb_offset_n),
+                "coulomb_load_slope": val(self.coulomb_load_slope),
+                "slope_bounds": [val(self.slope_lo), val(self.slope_hi)],
+                "viscous_ns_per_m": val(self.viscous_ns_per_m),
+                "viscous_bounds": [val(self.viscous_lo), val(self.viscous_hi)]}
 
 
 class FrictionEstimator:
@@ -92,7 +140,8 @@ class FrictionEstimator:
     a + b_hi |F_L|] follows the load estimate given to :meth:`step`, inside the outer set
     Omega_max = [a + b_lo L_min, a + b_hi L_max]. ``moving=False`` is the conservative estimator
     (Xu 2008): the standard projection on the fixed set Omega_max. The viscous estimate has the
-    fixed set [fv_lo, fv_hi] in both.
+    fixed set [fv_lo, fv_hi] in both. With a per-leg law (one a, b_lo, b_hi, fv_lo, fv_hi per
+    leg) every set is per leg: leg i's Omega_t, Omega_max and viscous set use leg i's law.
 
     gamma1 in N per adaptation unit, gamma2 in (N s/m) per (m/s x adaptation unit): the error
     signal passed to :meth:`step` is s expressed in that unit per second.
@@ -110,10 +159,14 @@ class FrictionEstimator:
         self._pull = 1.0 - math.exp(-self.pull_rate * self.period) if moving else 0.0
         lmin, lmax = load_range_n
         n = self.gamma1.shape[0]
-        self.fc_lo_max = np.full(n, law.coulomb_offset_n + law.slope_lo * lmin)
-        self.fc_hi_max = np.full(n, law.coulomb_offset_n + law.slope_hi * lmax)
-        self.fv_lo = np.full(n, law.viscous_lo)
-        self.fv_hi = np.full(n, law.viscous_hi)
+        # scalar law: the same for every leg; per-leg law: one value per leg (shape (n,))
+        def legs(x: Any) -> F64:
+            return np.broadcast_to(np.asarray(x, dtype=float), (n,)).copy()
+
+        self.fc_lo_max = legs(law.coulomb_offset_n + law.slope_lo * lmin)
+        self.fc_hi_max = legs(law.coulomb_offset_n + law.slope_hi * lmax)
+        self.fv_lo = legs(law.viscous_lo)
+        self.fv_hi = legs(law.viscous_hi)
         self.fc = np.zeros(n)
         self.fv = np.zeros(n)
         self.fc_lo_t = self.fc_lo_max.copy()

@@ -64,11 +64,7 @@ class ControlContext:
                                 "bandwidth_hz": self.filter_bandwidth_hz},
             "coulomb_sign": {"velocity": self.friction_velocity,
                              "sign_band_mps": self.sign_band_mps},
-            "friction_law": {"coulomb_offset_n": f.coulomb_offset_n,
-                             "coulomb_load_slope": f.coulomb_load_slope,
-                             "slope_bounds": [f.slope_lo, f.slope_hi],
-                             "viscous_ns_per_m": f.viscous_ns_per_m,
-                             "viscous_bounds": [f.viscous_lo, f.viscous_hi]},
+            "friction_law": f.describe(),
             "gamma1_per_unit": self.gamma1.tolist(),
             "gamma2_per_unit": self.gamma2.tolist(),
             "load_range_n": list(self.load_range_n),
@@ -80,6 +76,24 @@ class ControlContext:
         }
 
 
+def _law(d: dict[str, Any]) -> FrictionLaw:
+    b = d["bounds"]
+    return FrictionLaw(d["coulomb_offset_n"], d["coulomb_load_slope"], b["coulomb_slope_lo"],
+                       b["coulomb_slope_hi"], d["viscous_ns_per_m"], b["viscous_lo_ns_per_m"],
+                       b["viscous_hi_ns_per_m"])
+
+
+def friction_law_from_config(cfg: "Config") -> FrictionLaw:
+    """The controllers' friction law: ``cylinder.friction.legs`` (one law per leg, in the order
+    of ``can.node_ids``) when given, else the one law of ``cylinder.friction`` for every leg.
+    The configuration check (stewart_hil/config/schema.py) has validated the per-leg list."""
+    fr = cfg["cylinder"]["friction"]
+    legs = fr.get("legs") or []
+    if legs:
+        return FrictionLaw.from_legs([_law(g) for g in legs])
+    return _law(fr)
+
+
 def context_from_config(cfg: "Config", model: "Model | None" = None) -> ControlContext:
     """The shared context: nominal model (with reflected rotor inertia), limits, fair start."""
     from stewart_hil.model import Model, inverse_kinematics, joint_space_terms
@@ -88,11 +102,7 @@ def context_from_config(cfg: "Config", model: "Model | None" = None) -> ControlC
     model = model if model is not None else Model.from_config(cfg)
     c = cfg["control"]
     cyl = cfg["cylinder"]
-    fr = cyl["friction"]
-    b = fr["bounds"]
-    law = FrictionLaw(fr["coulomb_offset_n"], fr["coulomb_load_slope"], b["coulomb_slope_lo"],
-                      b["coulomb_slope_hi"], fr["viscous_ns_per_m"], b["viscous_lo_ns_per_m"],
-                      b["viscous_hi_ns_per_m"])
+    law = friction_law_from_config(cfg)
     scaling = Scaling.from_config(cfg)
     f_peak = float(scaling.torque_to_force(cyl["motor"]["peak_torque_nm"]))
     home = np.zeros(6)
@@ -119,7 +129,7 @@ def context_from_config(cfg: "Config", model: "Model | None" = None) -> ControlC
         load_range_n=(lo, hi),
         initial_load_n=load0,
         initial_fc_n=law.coulomb(load0),
-        initial_fv_nspm=np.full(6, law.viscous_ns_per_m),
+        initial_fv_nspm=np.broadcast_to(np.asarray(law.viscous_ns_per_m, float), (6,)).copy(),
         home_legs_m=inverse_kinematics(model, home).lengths.copy(),
         filter_kind=vf["kind"],
         filter_bandwidth_hz=vf["bandwidth_hz"],

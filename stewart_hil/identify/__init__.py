@@ -9,7 +9,8 @@
 - :mod:`.analysis`: the constant-velocity windows, the friction points and the fit of model (2)
   with F_c = a + b F_L, confidence intervals and the estimator's moving bounds (pure numpy);
 - :mod:`.report`: friction.yaml, the summary, CSVs and plots; :mod:`.session`: all of it
-  (:func:`identify`); :mod:`.cli`: ``stewart-hil identify-friction``.
+  (:func:`identify`); :mod:`.cylinders`: once per cylinder, one friction.yaml with a law per leg
+  (``--cylinders``); :mod:`.cli`: ``stewart-hil identify-friction``.
 """
 
 from stewart_hil.identify.analysis import (

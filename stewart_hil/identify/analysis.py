@@ -233,6 +233,8 @@ class FitResult:
     bounds: dict[str, float]
     slope_margin: float
     viscous_margin: float
+    #: the load range (N) over which the moving bounds hold the fit's band
+    bound_loads_n: tuple[float, float] = (math.nan, math.nan)
     #: per identified load (N): the mean Coulomb residual sgn(v) (F_f - model) of its points (N)
     lack_of_fit: dict[float, float] = field(default_factory=dict)
     points: list[Point] = field(default_factory=list)
@@ -288,10 +290,11 @@ class FitResult:
             "load_range_n": [_r(self.load_range_n[0]), _r(self.load_range_n[1])],
             "velocity_range_mps": [_r(self.velocity_range_mps[0]),
                                    _r(self.velocity_range_mps[1])],
-            "bounds_rule": (f"coulomb slope b +- max over the identified loads F_L of "
+            "bounds_rule": (f"coulomb slope b +- max over the loads F_L in bound_loads_n of "
                             f"(h(F_L) + |lack of fit at F_L|) / F_L, h = {self.bound_sigma:g} "
                             f"sigma of a + b F_L; viscous Fv +- ({self.bound_sigma:g} se_Fv + "
                             f"|lack of fit at the fastest speed| / v_max)"),
+            "bound_loads_n": [_r(self.bound_loads_n[0]), _r(self.bound_loads_n[1])],
             "lack_of_fit_n": {f"{k:g}": _r(v) for k, v in self.lack_of_fit.items()},
             "bound_sigma": self.bound_sigma,
             "slope_margin": _r(self.slope_margin),
@@ -380,7 +383,14 @@ def fit_friction(points: Sequence[Point], p: Protocol) -> FitResult:
     lof = {float(f): float(np.mean(sres[np.isclose(F, f)])) for f in loads}
     res.lack_of_fit = lof
     pos = loads[loads > 0]
-    grid = np.unique(np.concatenate([pos, np.linspace(pos.min(), pos.max(), 64)]))
+    # The loads the band must hold: the identified ones and, when configured, down to the load
+    # the controllers' estimator uses it at (the platform's static leg load, below the lightest
+    # weight): there the fixed offset's uncertainty is spread over a smaller F, so the margin
+    # grows. Below the lightest identified load the lack of fit is that load's (held flat).
+    f_lo = float(pos.min())
+    if math.isfinite(p.fit.bound_min_load_n) and 0.0 < p.fit.bound_min_load_n < f_lo:
+        f_lo = float(p.fit.bound_min_load_n)
+    grid = np.unique(np.concatenate([pos, np.linspace(f_lo, pos.max(), 64)]))
     lof_grid = np.interp(grid, pos, [abs(lof[float(f)]) for f in pos])
     margin = float(np.max((res.coulomb_band(grid) + lof_grid) / grid))
     speeds = np.abs(v)
@@ -390,6 +400,7 @@ def fit_friction(points: Sequence[Point], p: Protocol) -> FitResult:
     vmargin = p.fit.bound_sigma * res.stderr["viscous_ns_per_m"] + lof_v / v_max
     res.slope_margin = margin
     res.viscous_margin = vmargin
+    res.bound_loads_n = (f_lo, float(pos.max()))
     res.bounds = {
         "coulomb_slope_lo": max(0.0, b - margin),
         "coulomb_slope_hi": max(0.0, b + margin),

@@ -31,6 +31,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="re-analyse the samples.csv of an earlier run with this configuration "
                         "(nothing moves)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    p.add_argument("--cylinders", metavar="LIST",
+                   help="identify several cylinders, one protocol run each: 'all' or indices "
+                        "into can.node_ids such as 0,3,5; writes one friction.yaml with a law "
+                        "per leg (default: the single cylinder identify.node_index)")
+    p.add_argument("--jobs", type=int, default=1,
+                   help="with --cylinders and the in-process rig: cylinders identified at a "
+                        "time in worker processes (default 1)")
 
 
 class _PausingChanger(WeightChanger):
@@ -86,6 +93,8 @@ def cmd_identify_friction(args: argparse.Namespace) -> int:
         return 0
     out = Path(args.out) if getattr(args, "out", None) else None
     in_process = cfg["can"]["interface"] == "virtual"
+    if getattr(args, "cylinders", None):
+        return _identify_cylinders(args, cfg, out, in_process, console)
     if getattr(args, "analyse", None):
         from stewart_hil.identify.session import default_out_dir
 
@@ -126,6 +135,73 @@ def cmd_identify_friction(args: argparse.Namespace) -> int:
         console.print(f"  {name:14s} {path}")
     console.print(f"use it: cylinder: {{friction: {{include: "
                   f"{outcome.files['friction.yaml']}}}}}", markup=False)
+    return 0
+
+
+def _identify_cylinders(args: argparse.Namespace, cfg: Any, out: Path | None, in_process: bool,
+                        console: Any) -> int:
+    """--cylinders: the protocol once per cylinder, one friction.yaml with a law per leg."""
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
+    from stewart_hil.errors import ConfigError
+    from stewart_hil.identify.cylinders import identify_cylinders, parse_cylinders, print_table
+    from stewart_hil.identify.protocol import load_plan
+    from stewart_hil.identify.session import default_out_dir
+
+    if getattr(args, "analyse", None):
+        raise ConfigError("--analyse", "", "re-analyse one cylinder's samples.csv at a time "
+                                           "(without --cylinders)")
+    indices = parse_cylinders(args.cylinders, cfg)
+    out = out or default_out_dir(cfg)
+    n_strokes = len(load_plan(cfg).strokes)
+    node_ids = cfg["can"]["node_ids"]
+    console.print(f"cylinders {indices} (nodes {[node_ids[i] for i in indices]}), "
+                  + ("in-process rig carrying each cylinder's true friction" if in_process else
+                     "each on the test stand in turn (drive can.node_ids[i])"))
+    progress = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                        TimeElapsedColumn(), TimeRemainingColumn(), console=console,
+                        transient=False)
+    cyl_task = progress.add_task("cylinders", total=len(indices))
+    stroke_tasks: dict[int, Any] = {}
+
+    def on_event(i: int, kind: str, what: Any) -> None:
+        if kind == "start":
+            if not in_process:
+                progress.console.print(f"cylinder {i}: mount the cylinder of node "
+                                       f"{node_ids[i]} on the test stand (the first weight "
+                                       f"prompt follows)")
+            stroke_tasks[i] = progress.add_task(f"cylinder {i}", total=n_strokes)
+        elif kind == "done":
+            progress.advance(cyl_task)
+            progress.update(stroke_tasks[i], description=f"cylinder {i} done")
+        elif kind == "stroke" and what[0] == "done":
+            progress.advance(stroke_tasks[i])
+        elif kind == "note":
+            progress.update(stroke_tasks[i], description=f"cylinder {i}: {what}")
+
+    def wrap(ch: WeightChanger) -> WeightChanger:
+        p = load_plan(cfg).protocol
+        return ch if in_process and p.weight_change == "auto" else _PausingChanger(ch, progress)
+
+    with progress:
+        res = identify_cylinders(cfg, indices, out, in_process=in_process,
+                                 lockstep=args.lockstep, jobs=args.jobs,
+                                 plots=not args.no_plots, on_event=on_event,
+                                 echo=lambda line: console.print(line, markup=False),
+                                 wrap_changer=wrap)
+    print_table(res.cylinders, res.friction, console)
+    console.print(f"{len(res.cylinders)} cylinder(s) in {res.wall_s:.1f} s wall")
+    for name, path in res.files.items():
+        console.print(f"  {name:14s} {path}")
+    console.print(f"use it: cylinder: {{friction: {{include: {res.files['friction.yaml']}}}}}",
+                  markup=False)
     return 0
 
 

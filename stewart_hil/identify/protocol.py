@@ -44,6 +44,19 @@ class FitSettings:
     min_velocity_mps: float
     confidence: float
     bound_sigma: float
+    #: the moving bounds must also hold down to this load (N; nan: the identified loads only)
+    bound_min_load_n: float = math.nan
+
+
+def _static_leg_load(cfg: "Config") -> float:
+    """The lightest static leg load of the platform at home (|G1(0)| of the nominal model, N):
+    where the controllers' estimator uses the bounds most (the fair start's load)."""
+    import numpy as np
+
+    from stewart_hil.model import Model, joint_space_terms
+
+    home = np.zeros(6)
+    return float(np.min(np.abs(joint_space_terms(Model.from_config(cfg), home, home).G1)))
 
 
 @dataclass(frozen=True)
@@ -112,11 +125,14 @@ class Protocol:
         lead = float(cyl["screw_lead_m"])
         m = cyl["motor"]
         fr = cyl["friction"]
+        # the largest of the one law and, when given, the law of the leg under test
+        laws = [fr] + ([fr["legs"][p["node_index"]]] if fr.get("legs") else [])
         prior = {
-            "coulomb_offset_n": float(fr["coulomb_offset_n"]),
-            "coulomb_slope": float(max(fr["coulomb_load_slope"], fr["bounds"]["coulomb_slope_hi"])),
-            "viscous_ns_per_m": float(max(fr["viscous_ns_per_m"],
-                                          fr["bounds"]["viscous_hi_ns_per_m"])),
+            "coulomb_offset_n": float(max(g["coulomb_offset_n"] for g in laws)),
+            "coulomb_slope": float(max(max(g["coulomb_load_slope"],
+                                           g["bounds"]["coulomb_slope_hi"]) for g in laws)),
+            "viscous_ns_per_m": float(max(max(g["viscous_ns_per_m"],
+                                              g["bounds"]["viscous_hi_ns_per_m"]) for g in laws)),
         }
         w = p["window"]
         f = p["fit"]
@@ -141,7 +157,8 @@ class Protocol:
             window=WindowCriterion(float(w["smooth_s"]), float(w["tol_abs_mps"]),
                                    float(w["tol_rel"])),
             fit=FitSettings(float(f["min_velocity_mps"]), float(f["confidence"]),
-                            float(f["bound_sigma"])),
+                            float(f["bound_sigma"]),
+                            _static_leg_load(cfg) if f["bounds_at_static_load"] else math.nan),
             torque_fraction=float(lim["torque_fraction"]),
             friction_margin=float(lim["friction_margin"]),
             travel_guard_m=float(lim["travel_guard_m"]),

@@ -124,7 +124,8 @@ def summary_markdown(plan: Plan, fit: FitResult, info: dict[str, Any],
         f"{fit.velocity_range_mps[0]:.3f}-{fit.velocity_range_mps[1]:.3f} m/s",
         f"- moving bounds: [a + {fit.bounds['coulomb_slope_lo']:.4f} F_L, "
         f"a + {fit.bounds['coulomb_slope_hi']:.4f} F_L] "
-        f"(slope margin {fit.slope_margin:.4f} = max over the identified loads of "
+        f"(slope margin {fit.slope_margin:.4f} = max over the loads "
+        f"{fit.bound_loads_n[0]:.0f}-{fit.bound_loads_n[1]:.0f} N of "
         f"(h + |lack of fit|)/F_L, h the {fit.bound_sigma:g}-sigma band of a + b F_L); viscous "
         f"[{fit.bounds['viscous_lo_ns_per_m']:.1f}, {fit.bounds['viscous_hi_ns_per_m']:.1f}] "
         f"N s/m",
