@@ -25,7 +25,15 @@ Convergence time: from the event (payload change, or the controller's reset for 
 to the first cycle after which |Fc_hat_i - Fc_i| <= 5 % Fc_i holds for every leg up to the end
 of the motion's evaluation window, and that cycle at least ``--min-hold-s`` (1 s) before that
 end; null otherwise (with the final errors). ``by_tolerance`` repeats the measure at 5, 10, 15
-and 20 % (supplementary). Four runs of ~16 s each, two at a time (``--jobs``): about 45 s.
+and 20 % (supplementary). Four runs of ~16 s each per law, two at a time (``--jobs``): about
+45 s per law.
+
+Friction laws (``--laws``, each a full set of runs): ``identified`` (first, the top-level keys):
+the controllers start from and bound their estimates with the per-leg laws that
+``stewart-hil identify-friction --cylinders all`` identified on the default rig
+(``config/identified/virtual-rig.yaml`` includes them), which is the paper's workflow (identify,
+then control) with one law per cylinder; ``nominal`` (``nominal_law``): the paper's one nominal
+law on every leg, whose moving band cannot follow the rig's per-cylinder spread (0.92-1.08).
 
     .venv/bin/python tools/bench/estimator.py                 # RJTSC vs RJSC, both cases
     .venv/bin/python tools/bench/estimator.py --conservative PIDJSC
@@ -59,7 +67,7 @@ def _run(controller: str, case: str, args_d: dict[str, Any]) -> dict[str, Any]:
     from stewart_hil.runtime.loop import RunOptions
     from stewart_hil.runtime.sim import simulate
 
-    cfg = load_config(sets=BASE_SETS + list(args_d["set"]))
+    cfg = load_config(args_d.get("config"), sets=BASE_SETS + list(args_d["set"]))
     period = float(cfg["run"]["period_s"])
     change_cycle = int(round(args_d["change_s"] / period))
     box: dict[str, Any] = {"rig": None, "ctrl": None, "reset_cycle": None, "cycle": 0}
@@ -288,6 +296,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--cases", default="load_change,initial_offset")
     p.add_argument("--jobs", type=int, default=2)
     p.add_argument("--set", action="append", default=[])
+    p.add_argument("--config",
+                   default=str(ROOT / "config" / "identified" / "virtual-rig.yaml"),
+                   help="the configuration of the 'identified' law: YAML merged over the "
+                        "defaults (default: config/identified/virtual-rig.yaml, the per-leg laws "
+                        "identify-friction --cylinders all found on the default rig)")
+    p.add_argument("--laws", default="identified,nominal",
+                   help="which friction laws the controllers start from and bound their "
+                        "estimates with, in order; the first gives the top-level keys "
+                        "(default identified,nominal)")
     p.add_argument("--out", default=None, help="keep the runs' records here")
     args = p.parse_args(argv)
     out = args.out or tempfile.mkdtemp(prefix="stewart-est-")
@@ -302,7 +319,38 @@ def main(argv: list[str] | None = None) -> int:
         trajectory = str(Path(out) / f"{src.stem}-{args.periods}p.yaml")
         Path(out).mkdir(parents=True, exist_ok=True)
         Path(trajectory).write_text(yaml.safe_dump(doc))
-    ad = {"set": args.set, "change_s": args.change_s, "payload_kg": args.payload_kg,
+    laws = [x for x in args.laws.split(",") if x]
+    if not laws or any(x not in ("identified", "nominal") for x in laws):
+        p.error("--laws: a list of identified, nominal")
+    results: dict[str, dict[str, Any]] = {}
+    for law in laws:
+        config = args.config if law == "identified" else None
+        sub = str(Path(out) / law)
+        Path(sub).mkdir(parents=True, exist_ok=True)
+        results[law] = _measure(args, config, trajectory, sub)
+        results[law]["friction_law"] = (
+            f"per-leg laws identified on this rig ({config})" if law == "identified" else
+            "the nominal law of config/cylinder.yaml (paper 4.1) on every leg")
+    first = results[laws[0]]
+    res = {k: v for k, v in first.items()}
+    for law in laws[1:]:
+        r = results[law]
+        res[f"{law}_law"] = {k: r.get(k) for k in (
+            "friction_law", "fast_convergence_s", "conservative_convergence_s", "speedup",
+            "speedup_lower_bound")}
+        res[f"{law}_law"]["initial_offset"] = {k: r.get("initial_offset", {}).get(k) for k in (
+            "fast_convergence_s", "conservative_convergence_s", "speedup",
+            "speedup_lower_bound")}
+        res[f"{law}_law"]["details"] = {c: r.get(c) for c in ("load_change", "initial_offset")}
+    print(json.dumps(res, indent=1, allow_nan=False, default=_jsonable))
+    return 0
+
+
+def _measure(args: argparse.Namespace, config: str | None, trajectory: str, out: str
+             ) -> dict[str, Any]:
+    """Both cases, fast against conservative, with the configuration ``config``."""
+    ad = {"set": args.set, "config": config, "change_s": args.change_s,
+          "payload_kg": args.payload_kg,
           "offset": args.offset, "trajectory": trajectory, "out": out}
     case_list = [c for c in args.cases.split(",") if c]
     items = [(c, case, ad) for case in case_list for c in (args.fast, args.conservative)]
@@ -336,7 +384,11 @@ def main(argv: list[str] | None = None) -> int:
                 e["speedup_lower_bound"] = round(
                     (dc["evaluated_until_s_after_event"] - args.min_hold_s) / ft, 1)
             by_tol[key] = e
+        # the conservative estimate never came and stayed within the tolerance in the
+        # evaluated time: only a lower bound of the speedup is known
+        lb = by_tol.get(f"{int(round(100 * args.tol))}%", {}).get("speedup_lower_bound")
         return {"fast_convergence_s": f, "conservative_convergence_s": c, "speedup": sp,
+                "speedup_lower_bound": lb,
                 "fast": args.fast, "conservative": args.conservative,
                 "by_tolerance": by_tol, "details": cases[case]}
 
@@ -355,13 +407,14 @@ def main(argv: list[str] | None = None) -> int:
     if "load_change" in cases:
         lc = summary("load_change")
         res.update({k: lc[k] for k in ("fast_convergence_s", "conservative_convergence_s",
-                                       "speedup")})
+                                       "speedup", "speedup_lower_bound")})
         res["load_change"] = lc
     if "initial_offset" in cases:
         res["initial_offset"] = summary("initial_offset")
     res["records"] = out
-    print(json.dumps(res, indent=1, allow_nan=False, default=_jsonable))
-    return 0
+    return res
+
+
 
 
 def _jsonable(o: Any) -> Any:
