@@ -44,9 +44,13 @@ control:
     actuator_inertia: true        # include the cylinder's own reflected rotor inertia m_a y_ddot_r
     layer_gain_fraction: 1.4
   pid:
-    kp: [100.0, 100.0, 100.0, 100.0, 100.0, 100.0]  # N/mm
-    ki: [10.0, 10.0, 10.0, 10.0, 10.0, 10.0]        # N/(mm s)
-    kd: [5.0, 5.0, 5.0, 5.0, 5.0, 5.0]              # N s/mm
+    # Tuned by tools/tune_pid.py on the virtual rig over CAN, 2026-12-14 (docs/control.md section
+    # 9), from the paper's 100 / 10 / 5: cost (max over the six motions of max|error| / paper
+    # bound, 1 period per motion) 1.666 -> 0.290 in 61 evaluations; on the full default
+    # comparison (2 periods) see docs/control.md section 9.
+    kp: [800.0, 800.0, 800.0, 800.0, 800.0, 800.0]  # N/mm (paper 100)
+    ki: [10.0, 10.0, 10.0, 10.0, 10.0, 10.0]        # N/(mm s) (paper 10; the search kept it)
+    kd: [10.0, 10.0, 10.0, 10.0, 10.0, 10.0]        # N s/mm (paper 5; 14.1 is unstable)
     integral_limit_n: 300.0       # anti-windup: |Ki integral| clamped; no integration when saturated
     s1: [10.0, 10.0, 10.0, 10.0, 10.0, 10.0]        # 1/s, s = e_dot + S1 e of its friction estimator
   # Command limits: the cylinder's peak force (peak torque * 2 pi / lead) times this fraction.

@@ -305,7 +305,8 @@ def test_rjsc_by_hand(cfg, model):
 
 def test_pid_by_hand_and_anti_windup(cfg, model):
     tab = synthetic_table(n=4000)
-    ctrl = PIDJSC.from_config(cfg, model)
+    paper = load_config(sets=pid_overrides({"kp": 100.0, "ki": 10.0, "kd": 5.0}))
+    ctrl = PIDJSC.from_config(paper, model)
     ctrl.reset(tab, y0=tab.y_d[0])
     e = np.array([1e-4, -1e-4, 0.0, 0.0, 2e-4, 0.0])
     ctrl.update(0, tab.y_d[0] + e)

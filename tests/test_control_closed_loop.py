@@ -19,6 +19,7 @@ from test_control_harness import (
 )
 
 from stewart_hil.config import load_config
+from stewart_hil.control.tuning import pid_overrides
 from stewart_hil.control import STATUS_FAULT, make_controller
 from stewart_hil.model import Model, joint_space_terms
 from stewart_hil.trajectory import hold, load_trajectory, tabulate
@@ -153,7 +154,8 @@ def test_adaptation_adapts_in_the_chosen_units_and_is_inert_in_si(cfg):
     adaptation_length_m = 1) the same Gamma_1 = 0.5 moves them by thousandths of a newton."""
     rises = {}
     for unit in (0.001, 1.0):
-        c = load_config(sets=[f"control.units.adaptation_length_m={unit}"])
+        c = load_config(sets=[f"control.units.adaptation_length_m={unit}"]
+                        + pid_overrides({"kp": 100.0, "ki": 10.0, "kd": 5.0}))
         table = short(c, "roll")
         fr = rig_friction(c, nominal=True)
         fr.spread = np.full(6, 1.2)
