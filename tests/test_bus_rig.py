@@ -8,6 +8,8 @@ to exactly the leg positions the master read.
 
 from __future__ import annotations
 
+import time
+
 import itertools
 
 import can
@@ -117,6 +119,10 @@ def test_commission_and_hold_home_for_2s_lockstep_then_replay(setup):
             f = gravity + kp * (ref - m.lengths_m) + kd * (dref - vel)
             assert hw.write(np.clip(f, -f_max, f_max))
     assert hw.state is Lifecycle.ACTIVE
+    # the rig advances its plant after it sent the TPDOs: give the last advance its moment
+    deadline = time.monotonic() + 2.0
+    while rig.cycles < n_cycles and time.monotonic() < deadline:
+        time.sleep(0.001)
     assert rig.cycles == n_cycles
     # all drives stayed in operation enabled
     assert all(cia402.decode_state(int(w)) is cia402.State.OPERATION_ENABLED for w in sws.flat)

@@ -175,6 +175,10 @@ def test_remap_then_cyclic_exchange_with_one_period_delay(cfg, buses) -> None:
             advances = plant.advances
             got = master.cycle(cmd)
             assert [got[n][0] for n in rig.node_ids] == want, f"cycle {k}: positions"
+            deadline = time.monotonic() + 2.0      # the plant advances after the TPDOs went out
+            while (plant.advances < advances + 1 or rig.cycles < k + 1) \
+                    and time.monotonic() < deadline:
+                time.sleep(0.0005)
             assert plant.advances == advances + 1        # one period per SYNC, after the TPDOs
             if k >= 1:
                 # the plant's torque over the period this SYNC began: what the master sent in
@@ -205,6 +209,9 @@ def test_single_cylinder_rig_runs_one_node(cfg, buses) -> None:
             got = master.cycle({rig.node_ids[0]: 300})
         assert set(got) == set(rig.node_ids)
         assert got[rig.node_ids[0]][1] == 300
+        deadline = time.monotonic() + 2.0          # the plant advances after the TPDOs
+        while rig.cycles < 5 and time.monotonic() < deadline:
+            time.sleep(0.0005)
         assert plant.last_torque[0] > 0
         with pytest.raises(TimeoutError):                       # node 2 does not exist
             master.read(2, 0x1000, timeout=0.3)

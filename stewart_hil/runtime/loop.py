@@ -10,6 +10,12 @@ One cycle (read -> update -> write, time sampled once per tick)::
     hw.write(u)                   per-mille torque RPDOs (applied by the drives on the next SYNC)
     FK of the measured legs (warm-started), safety checks, one record row
 
+In real time the last step of cycle k runs in cycle k + 1, right after its SYNC, while the
+TPDOs are on their way (time the loop would only wait): the critical path of a cycle is SYNC ->
+TPDOs -> read -> law -> RPDOs. A fault those checks find gives zero force in cycle k + 1 and the
+safe stop (quick stop) at the top of cycle k + 2, one cycle later than in lockstep, where the
+order is as above.
+
 Start (everything that can refuse does so before anything moves; exit status 2): the trajectory
 and its workspace, the CAN interface, commissioning (nodes, identity, PDO maps, bus budget), a few
 SYNC cycles with the drives disabled (every TPDO must answer; the legs within their soft limits),
@@ -465,7 +471,6 @@ def _cycle_loop(cfg: "Config", opts: RunOptions, hw: Any, controller: Any, model
     pacer = Pacer(period, float(cfg["run"]["spin_s"]))
     if not lockstep:
         cyc.pacer = pacer
-    q_prev = q0.copy()
     zeros = np.zeros(N_LEGS)
     # the first row of the motion (the move's table minus its end point: trajectory.table.concat)
     motion_start = int(math.ceil(float(cfg["run"]["move_to_start_s"]) / period - 1e-9))
@@ -490,97 +495,48 @@ def _cycle_loop(cfg: "Config", opts: RunOptions, hw: Any, controller: Any, model
         cyc.phase = PHASES["enable"]
     else:
         cyc.moving = True
-    while True:
-        if enabling:
-            state = hw.state.value
-            if state == "active":
-                enabling = False
-                cyc.moving = True
-                monitor.enabled = True
-                cyc.phase = PHASES["start"]
-                echo(f"drives           operation enabled (CST) after {cyc.cycle} cycles")
-            elif state == "fault":
-                raise CommsError(f"enabling the drives failed: {hw.fault_reason}")
-            elif stop.reason is not None:
-                break               # a signal while enabling: nothing moved yet
-        if stop.reason is not None and not safe and (stop.fault or not stopping):
-            if stop.fault:
-                safe = True
-            else:
-                # one stop path: smooth ramp to hold from the current desired state
-                stopping = True
-                kk = min(k, len(table) - 1)
-                seg = stop_from(table.q_d[kk], table.q_d_dot[kk], table.q_d_ddot[kk],
-                                float(cfg["run"]["stop_ramp_s"]))
-                try:
-                    table = prepare(seg, cfg, model)
-                except StewartError as exc:
-                    s = SafeStop("stop_ramp", f"stop ramp refused: {exc}", cyc.cycle, hw.cycle,
-                                 cyc.cycle * period)
-                    stop.safe_stop(s)
-                    echo(s.line())
-                    safe = True
-                else:
-                    controller.bind(table)
-                    k = 0
-                    cyc.phase = PHASES["stop"]
-            if safe:
-                cyc.phase = PHASES["safe_stop"]
-                safe_left = qs_n
-                if not enabled:
-                    break         # nothing is enabled: nothing to stop
-                _send_quick_stop(hw, stop.reason or "safe stop")
-        if not stopping and not safe and k >= n_cycles:
-            stop.request("end of motion" if n_cycles >= len(table) else
-                         f"cycle limit ({n_cycles} cycles)")
-            continue
-        if stopping and not safe and k >= len(table):
-            if hold_left <= 0:
-                break
-            hold_left -= 1
-            cyc.phase = PHASES["hold"]
-        lateness = math.nan
-        if not lockstep:
-            _, lateness = pacer.wait()
-        t_sync = perf()
-        cyc.sync = hw.sync()
-        cyc.row_pending = True
-        if opts.fault_hook is not None:
-            opts.fault_hook(cyc.cycle)
-        _wait_tpdos(hw, lockstep, wait_rt, first_s, gap_s, t_sync, expect)
-        t_rx = perf()
-        m = hw.read()
-        y = m.lengths_m
-        kk = min(k, len(table) - 1)
-        u = zeros if (safe or enabling) else controller.update(kk, y)
-        t_c = perf()
-        sent = hw.write(u)
-        t_w = perf()
-        # -- after the command is out: FK, safety, record -------------------------------------
-        fk = forward_kinematics(model, y, q_prev, tol=1e-10, max_iter=8)
+    q_prev_box = [q0.copy()]
+    pending: tuple[Any, ...] | None = None
+
+    def finish(c_cycle: int, c_sync: int, c_phase: int, tab: Any, kk: int, m: Any, y: Any,
+               u: Any, sent: bool, c_safe: bool, c_enabling: bool, lateness: float,
+               t_sync: float, t_rx: float, t_c: float, t_w: float, immediate: bool,
+               check: bool = True) -> None:
+        """FK of the measured legs, the safety checks and the record row of one cycle (its
+        values as they were in that cycle: the law's and the table's arrays do not change
+        before the next update)."""
+        fk = forward_kinematics(model, y, q_prev_box[0], tol=1e-10, max_iter=8)
         if fk.ok:
-            q_prev = fk.q
+            q_prev_box[0] = fk.q
         ages = m.age_cycles
         max_age = int(ages.max())
         if m.events:
             for ev in m.events:
-                events.append({"cycle": cyc.cycle, "sync": cyc.sync, "kind": ev.kind,
+                events.append({"cycle": c_cycle, "sync": c_sync, "kind": ev.kind,
                                "node": ev.node, "code": ev.code, "message": str(ev)})
-        t_now = cyc.cycle * period
-        found = monitor.check(cyc.cycle, cyc.sync, t_now, m, y, max_age, fk.ok,
-                              fk.reason if not fk.ok else "",
-                              controller.fault, sent or safe, counters.tx_errors,
-                              counters.bad_length + counters.unknown_id)
-        refuse = found is not None and not safe and enabling
-        if found is not None and not safe and not enabling:
+        t_now = c_cycle * period
+        found = None
+        if check:
+            armed = monitor.enabled
+            if c_enabling:
+                monitor.enabled = False     # as it was in that cycle (the drives enabling)
+            try:
+                found = monitor.check(c_cycle, c_sync, t_now, m, y, max_age, fk.ok,
+                                      fk.reason if not fk.ok else "",
+                                      controller.fault, sent or c_safe, counters.tx_errors,
+                                      counters.bad_length + counters.unknown_id)
+            finally:
+                monitor.enabled = armed
+        refuse = found is not None and not c_safe and c_enabling
+        if found is not None and not c_safe and not c_enabling:
             stop.safe_stop(found)
         row = record.row()
-        row[0] = cyc.cycle
+        row[0] = c_cycle
         row[1] = t_now
-        row[2] = cyc.phase
-        row[_Q_D] = table.q_d[kk]
+        row[2] = c_phase
+        row[_Q_D] = tab.q_d[kk]
         row[_Q] = fk.q if fk.ok else np.nan
-        row[_Y_D] = table.y_d[kk]
+        row[_Y_D] = tab.y_d[kk]
         row[_Y] = y
         row[_U] = u
         row[_FC] = rec["Fc_hat"]
@@ -594,43 +550,142 @@ def _cycle_loop(cfg: "Config", opts: RunOptions, hw: Any, controller: Any, model
         row[_COMPUTE] = t_c - t_rx
         row[_TPDO_LAT] = t_rx - t_sync
         row[_RPDO_SEND] = t_w - t_c
-        row[_CYCLE_S] = perf() - t_sync
-        row[_WINDOW] = 1.0 if (cyc.phase == PHASES["motion"] and table.window[kk]) else 0.0
-        row[_SYNC] = cyc.sync
+        # lockstep: SYNC to the end of this row; real time: SYNC to the RPDOs sent (this row
+        # is finished inside the next cycle's TPDO wait)
+        row[_CYCLE_S] = (perf() if immediate else t_w) - t_sync
+        row[_WINDOW] = 1.0 if (c_phase == PHASES["motion"] and tab.window[kk]) else 0.0
+        row[_SYNC] = c_sync
         row[_FLAGS] = monitor.flags
         row[_AGE] = ages
-        cyc.row_pending = False
+        if immediate:
+            cyc.row_pending = False
         if refuse:
             assert found is not None
-            cyc.cycle += 1
-            raise CommsError(f"while enabling the drives: {found.message}")
-        if found is not None and not safe:
-            echo(found.line())          # once: the cycle is complete, nothing waits on it
-        if live is not None and cyc.cycle % 64 == 63:
-            _live_snapshot(live, record, cyc, hw, m, period, late_limit)
-        if safe:
-            safe_cycles += 1
-            safe_left -= 1
-            # done when every drive shows its torque off; a drive that does not answer any more
-            # gets the whole quick-stop time (it brakes on its own while SYNC goes on); when none
-            # answers, SYNC stops at once and the drives' own watchdogs take over
-            alive = ages <= stale_limit
-            n_alive = int(alive.sum())
-            expect = n_alive * per_leg if n_alive < len(alive) else None
-            if n_alive == 0 or safe_left <= 0 or (
-                    safe_cycles > 1 and n_alive == len(alive)
-                    and _all_stopped(m.statuswords, alive)):
+            if immediate:
                 cyc.cycle += 1
-                break
-            if safe_cycles % (stale_limit + 1) == 0:
-                _send_quick_stop(hw, stop.reason or "safe stop")    # in case it was lost
-        elif enabling:
+            raise CommsError(f"while enabling the drives: {found.message}")
+        if found is not None and not c_safe:
+            echo(found.line())          # once: the cycle is complete, nothing waits on it
+        if live is not None and c_cycle % 64 == 63:
+            _live_snapshot(live, record, cyc, hw, m, period, late_limit)
+
+    try:
+        while True:
+            if enabling:
+                state = hw.state.value
+                if state == "active":
+                    enabling = False
+                    cyc.moving = True
+                    monitor.enabled = True
+                    cyc.phase = PHASES["start"]
+                    echo(f"drives           operation enabled (CST) after {cyc.cycle} cycles")
+                elif state == "fault":
+                    raise CommsError(f"enabling the drives failed: {hw.fault_reason}")
+                elif stop.reason is not None:
+                    break               # a signal while enabling: nothing moved yet
+            if stop.reason is not None and not safe and (stop.fault or not stopping):
+                if stop.fault:
+                    safe = True
+                else:
+                    # one stop path: smooth ramp to hold from the current desired state
+                    stopping = True
+                    kk = min(k, len(table) - 1)
+                    seg = stop_from(table.q_d[kk], table.q_d_dot[kk], table.q_d_ddot[kk],
+                                    float(cfg["run"]["stop_ramp_s"]))
+                    try:
+                        table = prepare(seg, cfg, model)
+                    except StewartError as exc:
+                        s = SafeStop("stop_ramp", f"stop ramp refused: {exc}", cyc.cycle, hw.cycle,
+                                     cyc.cycle * period)
+                        stop.safe_stop(s)
+                        echo(s.line())
+                        safe = True
+                    else:
+                        controller.bind(table)
+                        k = 0
+                        cyc.phase = PHASES["stop"]
+                if safe:
+                    cyc.phase = PHASES["safe_stop"]
+                    safe_left = qs_n
+                    if not enabled:
+                        break         # nothing is enabled: nothing to stop
+                    _send_quick_stop(hw, stop.reason or "safe stop")
+            if not stopping and not safe and k >= n_cycles:
+                stop.request("end of motion" if n_cycles >= len(table) else
+                             f"cycle limit ({n_cycles} cycles)")
+                continue
+            if stopping and not safe and k >= len(table):
+                if hold_left <= 0:
+                    break
+                hold_left -= 1
+                cyc.phase = PHASES["hold"]
+            lateness = math.nan
+            if not lockstep:
+                _, lateness = pacer.wait()
+            t_sync = perf()
+            cyc.sync = hw.sync()
+            cyc.row_pending = True
+            if opts.fault_hook is not None:
+                opts.fault_hook(cyc.cycle)
+            wait = wait_rt
+            if pending is not None:       # real time: the last cycle's FK, checks and row
+                last, pending = pending, None
+                finish(*last, False)
+                wait = max(0.0, wait_rt - (perf() - t_sync))
+            _wait_tpdos(hw, lockstep, wait, first_s, gap_s, t_sync, expect)
+            t_rx = perf()
+            m = hw.read()
+            y = m.lengths_m
+            kk = min(k, len(table) - 1)
+            # a fault the last cycle's deferred checks found: zero force now, the safe stop
+            # (quick stop) at the top of the next cycle
+            hold_off = safe or enabling or (stop.fault and not safe)
+            u = zeros if hold_off else controller.update(kk, y)
+            t_c = perf()
+            sent = hw.write(u)
+            t_w = perf()
+            # -- after the command is out: FK, safety, record ---------------------------------
+            # lockstep: now; real time: deferred into the next cycle's TPDO wait (after its
+            # SYNC), where the loop would only wait: the critical path is SYNC -> read -> law ->
+            # RPDOs
+            ages = m.age_cycles
+            if lockstep:
+                finish(cyc.cycle, cyc.sync, cyc.phase, table, kk, m, y, u, sent, safe, enabling,
+                       lateness, t_sync, t_rx, t_c, t_w, True)
+            else:
+                pending = (cyc.cycle, cyc.sync, cyc.phase, table, kk, m, y, u, sent, safe,
+                           enabling, lateness, t_sync, t_rx, t_c, t_w)
+                cyc.row_pending = False     # its row is `pending` (written on every way out)
+            if safe:
+                safe_cycles += 1
+                safe_left -= 1
+                # done when every drive shows its torque off; a drive that does not answer any
+                # more gets the whole quick-stop time (it brakes on its own while SYNC goes on);
+                # when none answers, SYNC stops at once and the drives' own watchdogs take over
+                alive = ages <= stale_limit
+                n_alive = int(alive.sum())
+                expect = n_alive * per_leg if n_alive < len(alive) else None
+                if n_alive == 0 or safe_left <= 0 or (
+                        safe_cycles > 1 and n_alive == len(alive)
+                        and _all_stopped(m.statuswords, alive)):
+                    cyc.cycle += 1
+                    break
+                if safe_cycles % (stale_limit + 1) == 0:
+                    _send_quick_stop(hw, stop.reason or "safe stop")    # in case it was lost
+            elif enabling:
+                cyc.cycle += 1
+                continue                # the table starts once the drives are enabled
+            elif not stopping and k + 1 >= motion_start:
+                cyc.phase = PHASES["motion"]
+            k += 1
             cyc.cycle += 1
-            continue                # the table starts once the drives are enabled
-        elif not stopping and k + 1 >= motion_start:
-            cyc.phase = PHASES["motion"]
-        k += 1
-        cyc.cycle += 1
+
+    finally:
+        if pending is not None:   # the last cycle's row (real time): no checks, just the record
+            try:
+                finish(*pending, False, check=False)
+            except Exception:  # noqa: BLE001 - already leaving; the first error is the one
+                pass
 
 
 _PHASE_NAMES = {v: k for k, v in PHASES.items()}
