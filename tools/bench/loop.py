@@ -41,7 +41,7 @@ heartbeat; and in ``inprocess`` also the rig's drives and plant) per cycle, from
 to 1 s before the end or a safe stop), divided by the cycles of that window (window / period);
 null when that window is shorter than 2 s. ``rig_process_cpu_us_per_cycle`` likewise for the
 rig process. ``realtime`` is what the run applied (run.json ``realtime``). Deadlines the pacer
-skipped after an overrun of more than a period are not in run.json and so not counted.
+skipped after an overrun of more than a period have no SYNC and no row: ``skipped_deadlines``.
 
 The machine is shared: ``load_before`` is the 1-minute load average before each case. The goal on
 an idle 2-core machine: no SYNC later than half a period in 60 s, p99 lateness <= 200 us,
@@ -224,6 +224,7 @@ def run_case(name: str, master_cmd: list[str], out: Path, seconds: float, period
         "master_process_cpu_us_per_cycle": sampler.per_cycle_us("master", seconds, period),
         "cycles": n,
         "overruns": tm["overruns"],
+        "skipped_deadlines": tm.get("skipped_deadlines"),
         "tpdo_latency_p50_us": tm["tpdo_latency_us"]["p50"],
         "tpdo_latency_p99_us": tm["tpdo_latency_us"]["p99"],
         "cycle_p99_us": tm["cycle_us"]["p99"],
