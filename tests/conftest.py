@@ -48,3 +48,29 @@ def assert_no_leaks(bus_prefix: str, grace_s: float = 2.0) -> None:
         time.sleep(0.02)
     assert not threads, f"leaked threads: {threads}"
     assert not buses, f"leaked virtual buses: {buses}"
+
+
+def offset_position(node: int, at: int, counts: int):
+    """A rig hook (``rig_hook(rig)``): node's encoder reads ``counts`` more at the rig's SYNC
+    number ``at`` (one sample; ``rig.cycles`` counts the SYNCs handled before the current one)."""
+    def hook(rig):
+        d = rig.drive(node)
+        orig = d.sync_latch
+
+        def sync_latch(now, pos, vel):
+            return orig(now, pos + counts if rig.cycles + 1 == at else pos, vel)
+        d.sync_latch = sync_latch
+    return hook
+
+
+#: one short roll period with short ramps (the run-loop tests' motion)
+SHORT_ROLL = """\
+trajectory:
+  periods: 1
+  ramp_in_s: 0.2
+  ramp_out_s: 0.2
+  hold_start_s: 0.05
+  hold_end_s: 0.05
+  sines:
+    - {dof: roll, amplitude: 3.0, frequency_hz: 1.0}
+"""

@@ -18,20 +18,11 @@ from stewart_hil.config import load_config
 from stewart_hil.runtime.loop import PHASES, RunOptions
 from stewart_hil.runtime.sim import simulate
 
-from conftest import assert_no_leaks
+from conftest import SHORT_ROLL, assert_no_leaks, offset_position
 
 SETS = ["run.lockstep=false", "run.period_s=0.01", "run.move_to_start_s=0.5",
         "run.stop_ramp_s=0.1"]
-TRAJ = """\
-trajectory:
-  periods: 1
-  ramp_in_s: 0.2
-  ramp_out_s: 0.2
-  hold_start_s: 0.05
-  hold_end_s: 0.05
-  sines:
-    - {dof: roll, amplitude: 3.0, frequency_hz: 1.0}
-"""
+TRAJ = SHORT_ROLL
 
 
 @pytest.fixture(autouse=True)
@@ -82,21 +73,9 @@ def test_a_paced_run_records_every_cycle_in_order(tmp_path, traj):
     assert rj["safety"]["drives_disabled"] is True
 
 
-def _offset_position(node, at, counts):
-    """A rig hook: node's encoder reads ``counts`` more at rig SYNC ``at`` (one sample)."""
-    def hook(rig):
-        d = rig.drive(node)
-        orig = d.sync_latch
-
-        def sync_latch(now, pos, vel):   # rig.cycles counts the SYNCs handled before this one
-            return orig(now, pos + counts if rig.cycles + 1 == at else pos, vel)
-        d.sync_latch = sync_latch
-    return hook
-
-
 def test_a_fault_found_by_the_deferred_checks_stops_the_run_one_cycle_later(tmp_path, traj):
     at = 90
-    res, rj, data, lines = _run(tmp_path, traj, hooks=[_offset_position(4, at, 2 ** 20)])
+    res, rj, data, lines = _run(tmp_path, traj, hooks=[offset_position(4, at, 2 ** 20)])
     assert res.exit_code == 1
     ss = rj["safe_stop"]
     assert ss["kind"] == "leg_rate" and ss["legs"] == [4] and ss["sync"] == at   # that sample

@@ -21,17 +21,10 @@ from stewart_hil.runtime.loop import PHASES, RunOptions
 from stewart_hil.runtime.safety import rig_fault_hook
 from stewart_hil.runtime.sim import simulate
 
+from conftest import SHORT_ROLL, offset_position
+
 SETS = ["run.lockstep=true", "run.move_to_start_s=0.5", "run.stop_ramp_s=0.2"]
-TRAJ = """\
-trajectory:
-  periods: 1
-  ramp_in_s: 0.2
-  ramp_out_s: 0.2
-  hold_start_s: 0.05
-  hold_end_s: 0.05
-  sines:
-    - {dof: roll, amplitude: 3.0, frequency_hz: 1.0}
-"""
+TRAJ = SHORT_ROLL
 OFF = {s.name for s in (cia402.State.SWITCH_ON_DISABLED, cia402.State.READY_TO_SWITCH_ON,
                         cia402.State.SWITCHED_ON, cia402.State.FAULT)}
 
@@ -161,21 +154,9 @@ def test_bus_off_leaves_the_drives_to_their_watchdogs(tmp_path, traj):
     assert_complete(rj, data)
 
 
-def _offset_position(node, at, counts):
-    """A rig hook: node's encoder reads ``counts`` more in rig cycle ``at`` (one sample)."""
-    def hook(rig):
-        d = rig.drive(node)
-        orig = d.sync_latch
-
-        def sync_latch(now, pos, vel):   # rig.cycles counts the SYNCs handled before this one
-            return orig(now, pos + counts if rig.cycles + 1 == at else pos, vel)
-        d.sync_latch = sync_latch
-    return hook
-
-
 def test_an_implausible_leg_jump_is_a_safe_stop_in_that_cycle(tmp_path, traj):
     at = 140
-    res, rj, data, *_ = sim(tmp_path, traj, hooks=[_offset_position(4, at, 2 ** 20)])  # 5 mm
+    res, rj, data, *_ = sim(tmp_path, traj, hooks=[offset_position(4, at, 2 ** 20)])  # 5 mm
     assert res.exit_code == 1
     ss = rj["safe_stop"]
     assert ss["kind"] == "leg_rate" and ss["legs"] == [4] and ss["sync"] == at
@@ -185,7 +166,7 @@ def test_an_implausible_leg_jump_is_a_safe_stop_in_that_cycle(tmp_path, traj):
 
 def test_a_jump_within_the_plausible_rate_is_used_as_measured(tmp_path, traj):
     at = 140
-    res, rj, data, *_ = sim(tmp_path, traj, hooks=[_offset_position(4, at, 2 ** 12)])  # 20 um
+    res, rj, data, *_ = sim(tmp_path, traj, hooks=[offset_position(4, at, 2 ** 12)])  # 20 um
     assert res.exit_code == 0, rj["stop_reason"]
     row = int(np.flatnonzero(data["sync"] == at)[0])
     y = data["y3"]

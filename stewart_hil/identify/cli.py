@@ -61,8 +61,8 @@ class _PausingChanger(WeightChanger):
         self.inner.close()
 
 
-def cmd_identify_friction(args: argparse.Namespace) -> int:
-    from rich.console import Console
+def _progress(console: Any) -> Any:
+    """The progress bar of the protocol (strokes; with --cylinders also the cylinders)."""
     from rich.progress import (
         BarColumn,
         MofNCompleteColumn,
@@ -72,6 +72,12 @@ def cmd_identify_friction(args: argparse.Namespace) -> int:
         TimeRemainingColumn,
     )
 
+    return Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                    TimeElapsedColumn(), TimeRemainingColumn(), console=console, transient=False)
+
+
+def cmd_identify_friction(args: argparse.Namespace) -> int:
+    from rich.console import Console
     from stewart_hil.cli import load
     from stewart_hil.identify import report
     from stewart_hil.identify.protocol import describe, load_plan
@@ -104,9 +110,7 @@ def cmd_identify_friction(args: argparse.Namespace) -> int:
         outcome = analyse(plan, rec, out, truth=rig_truth(cfg) if in_process else None,
                           plots=not args.no_plots)
     else:
-        progress = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                            TimeElapsedColumn(), TimeRemainingColumn(), console=console,
-                            transient=False)
+        progress = _progress(console)
         task = progress.add_task("strokes", total=len(plan.strokes))
 
         def on_stroke(stroke: Any, what: str) -> None:
@@ -141,15 +145,6 @@ def cmd_identify_friction(args: argparse.Namespace) -> int:
 def _identify_cylinders(args: argparse.Namespace, cfg: Any, out: Path | None, in_process: bool,
                         console: Any) -> int:
     """--cylinders: the protocol once per cylinder, one friction.yaml with a law per leg."""
-    from rich.progress import (
-        BarColumn,
-        MofNCompleteColumn,
-        Progress,
-        TextColumn,
-        TimeElapsedColumn,
-        TimeRemainingColumn,
-    )
-
     from stewart_hil.errors import ConfigError
     from stewart_hil.identify.cylinders import identify_cylinders, parse_cylinders, print_table
     from stewart_hil.identify.protocol import load_plan
@@ -165,9 +160,7 @@ def _identify_cylinders(args: argparse.Namespace, cfg: Any, out: Path | None, in
     console.print(f"cylinders {indices} (nodes {[node_ids[i] for i in indices]}), "
                   + ("in-process rig carrying each cylinder's true friction" if in_process else
                      "each on the test stand in turn (drive can.node_ids[i])"))
-    progress = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                        TimeElapsedColumn(), TimeRemainingColumn(), console=console,
-                        transient=False)
+    progress = _progress(console)
     cyl_task = progress.add_task("cylinders", total=len(indices))
     stroke_tasks: dict[int, Any] = {}
 
