@@ -14,22 +14,13 @@ from pathlib import Path
 
 import pytest
 
+from stewart_hil.transport import free_ports
+
 ROOT = Path(__file__).resolve().parents[1]
 EXE = str(Path(sys.executable).with_name("stewart-hil"))
 # The machine is shared: a stall of the master must not fault the drives' heartbeat consumer
 # (the master writes 0x1016) or the rig's lockstep SYNC watchdog; neither is what this tests.
 NOISY = ["--set", "drive.heartbeat_consumer_ms=5000", "--set", "drive.lockstep_timeout_s=30"]
-
-
-def _free_ports() -> tuple[int, int]:
-    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(2)]
-    try:
-        for s in socks:
-            s.bind(("127.0.0.1", 0))
-        return socks[0].getsockname()[1], socks[1].getsockname()[1]
-    finally:
-        for s in socks:
-            s.close()
 
 
 def _read_line(proc: subprocess.Popen, timeout: float) -> str:
@@ -39,7 +30,7 @@ def _read_line(proc: subprocess.Popen, timeout: float) -> str:
 
 @pytest.mark.skipif(not Path(EXE).exists(), reason="stewart-hil not installed in this venv")
 def test_lockstep_run_against_a_rig_process(tmp_path):
-    a, b = _free_ports()
+    a, b = free_ports()
     env = dict(os.environ, PYTHONUNBUFFERED="1", MPLBACKEND="Agg")
     rig = subprocess.Popen([EXE, "rig", "--interface", "udp_loopback",
                             "--channel", f"127.0.0.1:{b}>127.0.0.1:{a}",

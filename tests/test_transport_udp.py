@@ -17,26 +17,15 @@ import time
 import can
 import pytest
 
-from stewart_hil.transport import UdpLoopbackBus, parse_channel
+from stewart_hil.transport import UdpLoopbackBus, free_ports, parse_channel
 from stewart_hil.transport.udp import HEADER, MAGIC
 
 pytestmark = pytest.mark.filterwarnings("error::ResourceWarning")
 
 
-def _free_ports(n: int = 2) -> list[int]:
-    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(n)]
-    try:
-        for s in socks:
-            s.bind(("127.0.0.1", 0))
-        return [s.getsockname()[1] for s in socks]
-    finally:
-        for s in socks:
-            s.close()
-
-
 @pytest.fixture
 def ports():
-    a, b = _free_ports()
+    a, b = free_ports()
     yield a, b
     for p in (a, b):
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:

@@ -140,8 +140,6 @@ class Recorder:
             raise ValueError(f"unknown log format {fmt!r} (asc, log, blf)")
         self.path = log_path_for(path, fmt)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.fmt = fmt
-        self.channel = channel
         self._writer = _open_writer(self.path, fmt, channel)
         self._queue: collections.deque[tuple[float, int, bytes, bool] | can.Message] = \
             collections.deque()

@@ -639,7 +639,7 @@ def _cycle_loop(cfg: "Config", opts: RunOptions, hw: Any, controller: Any, model
             kk = min(k, len(table) - 1)
             # a fault the last cycle's deferred checks found: zero force now, the safe stop
             # (quick stop) at the top of the next cycle
-            hold_off = safe or enabling or (stop.fault and not safe)
+            hold_off = safe or enabling or stop.fault
             u = zeros if hold_off else controller.update(kk, y)
             t_c = perf()
             sent = hw.write(u)

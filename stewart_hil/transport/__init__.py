@@ -6,6 +6,6 @@
   rig as two processes where there is no SocketCAN. docs/runtime.md says why it was chosen.
 """
 
-from stewart_hil.transport.udp import UdpLoopbackBus, parse_channel
+from stewart_hil.transport.udp import UdpLoopbackBus, free_ports, parse_channel
 
-__all__ = ["UdpLoopbackBus", "parse_channel"]
+__all__ = ["UdpLoopbackBus", "free_ports", "parse_channel"]

@@ -121,6 +121,19 @@ def parse_channel(channel: str | None = None, local: str | None = None,
     return f1, la, pa
 
 
+def free_ports(n: int = 2, host: str = "127.0.0.1") -> list[int]:
+    """``n`` UDP ports free on ``host`` right now (bound once and released): a ``LOCAL>PEER``
+    channel pair for two processes (tests, benchmarks)."""
+    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(n)]
+    try:
+        for s in socks:
+            s.bind((host, 0))
+        return [s.getsockname()[1] for s in socks]
+    finally:
+        for s in socks:
+            s.close()
+
+
 def _fmt(addr: Address) -> str:
     host, port = addr[0], addr[1]
     return f"[{host}]:{port}" if ":" in host else f"{host}:{port}"

@@ -55,7 +55,6 @@ import json
 import math
 import os
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
@@ -63,10 +62,14 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
 from stewart_hil.config import load_config  # noqa: E402
+from stewart_hil.runtime.record import percentiles  # noqa: E402
+from stewart_hil.transport import free_ports  # noqa: E402
 
 EXE = Path(sys.executable).with_name("stewart-hil")
 INTERFACE = "udp_loopback"
@@ -81,17 +84,6 @@ INTERFACE_WHY = (
     "no ACK, no error frames.")
 ENABLED_LINE = "operation enabled"
 TICK = os.sysconf("SC_CLK_TCK")
-
-
-def free_ports(n: int) -> list[int]:
-    socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(n)]
-    try:
-        for s in socks:
-            s.bind(("127.0.0.1", 0))
-        return [s.getsockname()[1] for s in socks]
-    finally:
-        for s in socks:
-            s.close()
 
 
 def proc_cpu_s(pid: int) -> float | None:
@@ -319,15 +311,12 @@ def platform_case(seconds: float, period: float, spin: float, late_limit: float
     if out.returncode != 0:
         return {"error": out.stderr.strip().splitlines()[-1:] or ["failed"]}
     d = json.loads(out.stdout)
-    lat = [x * 1e6 for x in d["lateness_s"]]
-    lat_sorted = sorted(lat)
-
-    def pct(q: float) -> float:
-        return round(lat_sorted[min(len(lat) - 1, int(q / 100.0 * len(lat)))], 3)
-    n_late = sum(1 for x in lat if x > late_limit * 1e6)
-    return {"load_before": load, "cycles": len(lat), "late_cycles": n_late,
-            "late_fraction": round(n_late / len(lat), 6), "lateness_p50_us": pct(50),
-            "lateness_p99_us": pct(99), "lateness_max_us": round(max(lat), 3),
+    lat = np.asarray(d["lateness_s"])
+    pc = percentiles(lat, 1e6)
+    n_late = int(np.sum(lat > late_limit))
+    return {"load_before": load, "cycles": int(lat.size), "late_cycles": n_late,
+            "late_fraction": round(n_late / lat.size, 6), "lateness_p50_us": round(pc["p50"], 3),
+            "lateness_p99_us": round(pc["p99"], 3), "lateness_max_us": round(pc["max"], 3),
             "skipped_deadlines": d["skipped"], "realtime": d["realtime"]}
 
 
