@@ -54,7 +54,8 @@ def _one(user_file: str | None, sets: list[str], motion: str, controller: str,
     window = data["window"] == 1.0
     return {
         "motion": motion, "controller": controller, "dof": DOF[dof],
-        "score": te.get(DOF[dof]), "all_dofs": te, "stop_reason": s.get("stop_reason"),
+        "score": te.get(DOF[dof]), "all_dofs": te, "legs": s.get("leg_tracking_errors"),
+        "stop_reason": s.get("stop_reason"),
         "fault": s.get("fault"), "evaluated_cycles": s.get("evaluated_cycles"),
         "cycles": s.get("timing", {}).get("cycles"), "wall_s": wall,
         "t": data["t"][window].tolist(), "e": e[window, dof].tolist(),
@@ -107,7 +108,7 @@ def _report(cfg: "Config", results: list[dict[str, Any]], controllers: Sequence[
                            "rms_error": sc.get("rms_error"), "unit": sc.get("unit"),
                            "dof": r["dof"], "evaluated_cycles": r["evaluated_cycles"],
                            "stop_reason": r["stop_reason"], "fault": r["fault"],
-                           "all_dofs": r["all_dofs"]}
+                           "all_dofs": r["all_dofs"], "legs": r["legs"]}
             settings[c] = r["settings"]
     ratios = {}
     for m in motions:
@@ -142,6 +143,15 @@ def markdown_table(report: dict[str, Any]) -> str:
             else:
                 cells.append(f"{r['max_abs_error']:.4f} / {r['rms_error']:.4f}"
                              + (" (fault)" if r["fault"] else ""))
+        lines.append(f"| {c} | " + " | ".join(cells) + " |")
+    lines += ["", "Leg (joint-space) tracking error, max over the legs / rms of the six legs [mm]:",
+              "", "| controller | " + " | ".join(motions) + " |", "|---|" + "---|" * len(motions)]
+    for c in report["controllers"]:
+        cells = []
+        for m in motions:
+            g = report["results"][c][m].get("legs") or {}
+            cells.append("-" if g.get("max_abs_error") is None else
+                         f"{g['max_abs_error']:.4f} / {g['rms_error']:.4f}")
         lines.append(f"| {c} | " + " | ".join(cells) + " |")
     ratios = report.get("rjtsc_over_best_baseline", {})
     if ratios:

@@ -102,6 +102,15 @@ def pose_to_report(q: ArrayLike) -> NDArray[np.float64]:
     return np.asarray(q, dtype=float) * _POSE_REPORT_SCALE
 
 
+# Reports: leg (joint-space) lengths and errors in mm.
+LEG_REPORT_UNIT = "mm"
+
+
+def legs_to_report(y: ArrayLike) -> NDArray[np.float64]:
+    """Leg lengths or leg errors (..., 6) in m -> mm."""
+    return np.asarray(y, dtype=float) * 1e3
+
+
 def pose_from_report(q: ArrayLike) -> NDArray[np.float64]:
     """The inverse of :func:`pose_to_report` (config and trajectory files give mm/deg)."""
     return np.asarray(q, dtype=float) / _POSE_REPORT_SCALE

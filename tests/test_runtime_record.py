@@ -5,7 +5,8 @@ import json
 import numpy as np
 
 from stewart_hil.runtime.pacing import Pacer
-from stewart_hil.runtime.record import RunRecord, percentiles, recover_csv, tracking_errors
+from stewart_hil.runtime.record import (RunRecord, leg_tracking_errors, percentiles, recover_csv,
+                                        tracking_errors)
 
 
 def test_record_writes_every_row_and_summary(tmp_path):
@@ -42,6 +43,23 @@ def test_tracking_errors_units():
     assert e["surge"]["unit"] == "mm" and abs(e["surge"]["max_abs_error"] - 1.0) < 1e-12
     assert e["roll"]["unit"] == "deg" and abs(e["roll"]["max_abs_error"] - 0.1) < 1e-12
     assert percentiles(np.array([np.nan]))["p50"] is None
+
+
+def test_leg_tracking_errors_per_leg_and_over_the_legs_in_mm():
+    y_d = np.full((4, 6), 0.7)
+    y = y_d.copy()
+    y[:, 2] += [0.001, -0.001, 0.001, -0.001]   # leg 2: 1 mm rms, 1 mm max
+    y[3, 5] += 0.003                            # leg 5: one 3 mm sample, rms 1.5 mm
+    y[0, 0] = np.nan                            # a row without a measurement is left out
+    g = leg_tracking_errors(y_d, y)
+    assert g["unit"] == "mm"
+    np.testing.assert_allclose(g["max_abs_error_legs"], [0, 0, 1, 0, 0, 3], atol=1e-9)
+    np.testing.assert_allclose(g["rms_error_legs"], [0, 0, 1, 0, 0, np.sqrt(3)], atol=1e-9)
+    assert abs(g["max_abs_error"] - 3.0) < 1e-9
+    assert abs(g["rms_error"] - np.sqrt((1 + 3) / 6)) < 1e-9
+    mask = np.array([True, True, True, False])
+    assert abs(leg_tracking_errors(y_d, y, mask)["max_abs_error"] - 1.0) < 1e-9
+    assert leg_tracking_errors(y_d[:0], y[:0])["rms_error"] is None
 
 
 def test_pacer_deadlines_do_not_drift():

@@ -52,7 +52,8 @@ import numpy as np
 from stewart_hil import cia402
 from stewart_hil.errors import CommsError, StewartError
 from stewart_hil.runtime.pacing import Pacer, RealtimeReport, apply_realtime, release_realtime
-from stewart_hil.runtime.record import RunRecord, percentiles, tracking_errors
+from stewart_hil.runtime.record import (RunRecord, leg_tracking_errors, percentiles,
+                                        tracking_errors)
 from stewart_hil.runtime.safety import (
     FLAG_BAD_FRAME,
     FLAG_TX_ERROR,
@@ -778,6 +779,8 @@ def _summary(cfg: "Config", opts: RunOptions, hw: Any, controller: Any, record: 
         "fault": stop.fault,
         "safe_stop": stop.safe.as_dict() if stop.safe is not None else None,
         "tracking_errors": tracking_errors(q_d, q, mask) if mask.any() else None,
+        "leg_tracking_errors": (leg_tracking_errors(record.cols("y_d"), record.cols("y"), mask)
+                                if mask.any() else None),
         "evaluated_cycles": int(mask.sum()),
         "fk_failures": int(np.sum(record.col("fk_ok") == 0)),
         "timing": timing,
@@ -821,6 +824,10 @@ def print_summary(summary: dict[str, Any], echo: Callable[[str], None] = print) 
                 continue
             echo(f"  {dof:6s} max {v['max_abs_error']:8.4f} {v['unit']:3s}  "
                  f"rms {v['rms_error']:8.4f} {v['unit']}")
+    lg = summary.get("leg_tracking_errors") or {}
+    if lg.get("max_abs_error") is not None:
+        echo(f"  legs   max {lg['max_abs_error']:8.4f} {lg['unit']:3s}  "
+             f"rms {lg['rms_error']:8.4f} {lg['unit']}  (joint space: y - y_d)")
     tm = summary.get("timing", {})
     if tm:
         lat = tm.get("lateness_us", {})

@@ -13,7 +13,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from stewart_hil.units import POSE_REPORT_UNITS, pose_to_report
+from stewart_hil.units import LEG_REPORT_UNIT, POSE_REPORT_UNITS, legs_to_report, pose_to_report
 
 DOF = ("surge", "sway", "heave", "roll", "pitch", "yaw")
 
@@ -136,3 +136,22 @@ def tracking_errors(q_d: np.ndarray, q: np.ndarray, mask: np.ndarray | None = No
                      "rms_error": float(np.sqrt(np.mean(ei**2))) if ei.size else None,
                      "unit": unit}
     return out
+
+
+def leg_tracking_errors(y_d: np.ndarray, y: np.ndarray, mask: np.ndarray | None = None
+                        ) -> dict[str, Any]:
+    """Joint-space tracking: per leg max |y - y_d| and rms (mm), and over all legs the largest
+    max and the rms of all six (sqrt of the mean of the six legs' mean squares). What a
+    friction compensation acts on directly: each leg's own force balance."""
+    e = legs_to_report(y - y_d)
+    if mask is not None:
+        e = e[mask]
+    e = e[np.all(np.isfinite(e), axis=1)]
+    if e.shape[0] == 0:
+        return {"max_abs_error": None, "rms_error": None, "max_abs_error_legs": None,
+                "rms_error_legs": None, "unit": LEG_REPORT_UNIT}
+    mx = np.max(np.abs(e), axis=0)
+    ms = np.mean(e**2, axis=0)
+    return {"max_abs_error": float(mx.max()), "rms_error": float(math.sqrt(ms.mean())),
+            "max_abs_error_legs": mx.tolist(), "rms_error_legs": np.sqrt(ms).tolist(),
+            "unit": LEG_REPORT_UNIT}

@@ -1,0 +1,70 @@
+"""tools/friction_study.py without the rig: the arrangements move each cylinder's spread and its
+identified law together onto the same leg, the nominal runs keep the configured law, the summary
+is the mean / worst over the arrangements, and a bad identified file is one line, exit 2."""
+
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+import yaml
+
+import stewart_hil.compare
+
+_path = Path(__file__).resolve().parents[1] / "tools" / "friction_study.py"
+_spec = importlib.util.spec_from_file_location("friction_study", _path)
+fs = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(fs)
+
+IDENT = yaml.safe_load(fs.DEFAULT_IDENTIFIED.read_text())
+
+
+def test_arrangements_start_with_the_configured_one_and_are_distinct_permutations():
+    a = fs.arrangements(4, seed=3)
+    assert a[0] == list(range(6)) and len(a) == 5
+    assert all(sorted(p) == list(range(6)) for p in a)
+    assert len({tuple(p) for p in a}) == 5
+    assert fs.arrangements(4, seed=3) == a and fs.arrangements(4, seed=4) != a
+
+
+def test_each_cylinders_law_follows_its_spread_and_the_summary(monkeypatch, tmp_path, capsys):
+    seen = []
+
+    def fake_compare(cfg, user_file, sets, out, controllers, motions, jobs, progress):
+        doc = yaml.safe_load(Path(user_file).read_text())
+        spread = cfg["rig"]["friction"]["spread"]
+        legs = cfg["cylinder"]["friction"]["legs"]
+        seen.append((doc, spread, legs))
+        # a fake score: 1 for the identified runs, leg 0's spread for the nominal ones
+        err = 1.0 if legs else spread[0]
+        return {"results": {"RJTSC": {m: {"max_abs_error": err, "rms_error": err / 2,
+                                          "unit": "deg", "fault": False,
+                                          "legs": {"rms_error": 2 * err, "max_abs_error": 3 * err}}
+                                      for m in motions}}}
+
+    monkeypatch.setattr(stewart_hil.compare, "compare", fake_compare)
+    assert fs.main(["--arrangements", "2", "--motions", "roll", "--out", str(tmp_path)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    spread0 = [1.06, 0.95, 1.03, 0.92, 1.08, 0.97]
+    assert len(seen) == 6
+    for k, p in enumerate(fs.arrangements(2, 3)):
+        (_, s_nom, legs_nom), (_, s_id, legs_id) = seen[2 * k], seen[2 * k + 1]
+        assert s_nom == s_id == [spread0[j] for j in p]
+        assert legs_nom == []                                   # the configured (nominal) law
+        assert [g["coulomb_offset_n"] for g in legs_id] == [
+            IDENT["legs"][j]["coulomb_offset_n"] for j in p]
+    firsts = [spread0[p[0]] for p in fs.arrangements(2, 3)]
+    s = out["summary"]["roll"]
+    assert s["nominal"]["max_worst"] == max(firsts)
+    assert s["nominal"]["max_mean"] == pytest.approx(sum(firsts) / 3)
+    assert s["identified_over_nominal"]["max_worst"] == pytest.approx(1.0 / max(firsts))
+    assert s["identified_over_nominal"]["legs_rms_each"] == pytest.approx([1 / f for f in firsts])
+    assert (tmp_path / "study.json").exists()
+
+
+def test_a_file_without_six_legs_is_one_line_exit_2(tmp_path, capsys):
+    f = tmp_path / "friction.yaml"
+    f.write_text("coulomb_offset_n: 94.0\n")
+    assert fs.main(["--identified", str(f), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and str(f) in err and "legs" in err
