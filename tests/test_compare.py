@@ -11,16 +11,15 @@ The identified friction laws (config/identified/virtual-rig.yaml, the per-leg la
 compensation acts on, each leg's own tracking, must be no worse on every motion, and one
 cylinder's law on every leg (the paper's protocol on a rig whose cylinders differ) must be worse
 there: the check can tell a right law from a wrong one. The task-space (pose) errors are not
-asserted to be no worse: on roll and pitch they are not on this rig, because the nominal law's
-per-leg errors happen to offset the rigid-body model error of two legs (docs/friction-
-identification.md, "Compare")."""
+asserted to be no worse: on roll, pitch and surge they are not on this rig as assembled,
+because the nominal law's per-leg errors happen to offset the rigid-body model error of two legs
+(docs/friction-identification.md, "Compare"; tools/friction_study.py)."""
 
 import json
 from pathlib import Path
 
-import yaml
-
 import pytest
+import yaml
 
 from stewart_hil.compare import compare
 from stewart_hil.config import load_config
