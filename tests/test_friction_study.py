@@ -68,3 +68,17 @@ def test_a_file_without_six_legs_is_one_line_exit_2(tmp_path, capsys):
     assert fs.main(["--identified", str(f), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and str(f) in err and "legs" in err
+
+
+def test_a_faulted_run_leaves_its_laws_summary_empty_not_wrong():
+    def sc(err):
+        return {"roll": {"max_abs_error": err, "rms_error": err, "unit": "deg",
+                         "fault": err is None, "legs_rms_mm": err, "legs_max_mm": err}}
+
+    rows = [{"arrangement": 0, "nominal": sc(2.0), "identified": sc(1.0)},
+            {"arrangement": 1, "nominal": sc(3.0), "identified": sc(None)}]
+    s = fs._summary(rows, "roll")
+    assert s["nominal"]["max_worst"] == 3.0 and s["nominal"]["max_mean"] == 2.5
+    assert s["identified"]["max_mean"] is None
+    assert s["identified"]["faulted_arrangements"] == [1]
+    assert s["identified_over_nominal"] is None

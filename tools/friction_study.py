@@ -63,6 +63,37 @@ def _scores(report: dict[str, Any], motions: tuple[str, ...]) -> dict[str, Any]:
     return out
 
 
+def _summary(rows: list[dict[str, Any]], m: str) -> dict[str, Any]:
+    """Mean / worst / best over the arrangements of each law, and identified / nominal. A run
+    without a score (a fault) makes its law's figures None: they are not over every arrangement."""
+    s: dict[str, Any] = {"unit": rows[0]["nominal"][m]["unit"]}
+    for name in ("nominal", "identified"):
+        v = [r[name][m]["max_abs_error"] for r in rows]
+        w = [r[name][m]["rms_error"] for r in rows]
+        g = [r[name][m]["legs_rms_mm"] for r in rows]
+        if any(x is None for x in v + w + g):
+            s[name] = {"max_mean": None, "max_worst": None, "max_best": None, "rms_mean": None,
+                       "legs_rms_mean_mm": None,
+                       "faulted_arrangements": [r["arrangement"] for r in rows
+                                                if r[name][m]["max_abs_error"] is None
+                                                or r[name][m]["fault"]]}
+            continue
+        s[name] = {"max_mean": sum(v) / len(v), "max_worst": max(v), "max_best": min(v),
+                   "rms_mean": sum(w) / len(w), "legs_rms_mean_mm": sum(g) / len(g)}
+    nom, idf = s["nominal"], s["identified"]
+    if nom["max_mean"] is None or idf["max_mean"] is None:
+        s["identified_over_nominal"] = None
+        return s
+    s["identified_over_nominal"] = {
+        "max_mean": idf["max_mean"] / nom["max_mean"],
+        "max_worst": idf["max_worst"] / nom["max_worst"],
+        "max_configured": (rows[0]["identified"][m]["max_abs_error"]
+                           / rows[0]["nominal"][m]["max_abs_error"]),
+        "legs_rms_each": [r["identified"][m]["legs_rms_mm"] / r["nominal"][m]["legs_rms_mm"]
+                          for r in rows]}
+    return s
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--arrangements", type=int, default=4, help="random arrangements besides "
@@ -119,23 +150,7 @@ def main(argv: list[str] | None = None) -> int:
                           jobs=a.jobs, progress=False)
             row[name] = _scores(rep, motions)
         rows.append(row)
-    summary: dict[str, Any] = {}
-    for m in motions:
-        s: dict[str, Any] = {"unit": rows[0]["nominal"][m]["unit"]}
-        for name in ("nominal", "identified"):
-            v = [r[name][m]["max_abs_error"] for r in rows]
-            w = [r[name][m]["rms_error"] for r in rows]
-            g = [r[name][m]["legs_rms_mm"] for r in rows]
-            s[name] = {"max_mean": sum(v) / len(v), "max_worst": max(v), "max_best": min(v),
-                       "rms_mean": sum(w) / len(w), "legs_rms_mean_mm": sum(g) / len(g)}
-        s["identified_over_nominal"] = {
-            "max_mean": s["identified"]["max_mean"] / s["nominal"]["max_mean"],
-            "max_worst": s["identified"]["max_worst"] / s["nominal"]["max_worst"],
-            "max_configured": (rows[0]["identified"][m]["max_abs_error"]
-                               / rows[0]["nominal"][m]["max_abs_error"]),
-            "legs_rms_each": [r["identified"][m]["legs_rms_mm"] / r["nominal"][m]["legs_rms_mm"]
-                              for r in rows]}
-        summary[m] = s
+    summary = {m: _summary(rows, m) for m in motions}
     result = {"identified_file": str(ident_path), "sets": a.set, "motions": list(motions),
               "arrangements": rows, "summary": summary, "wall_s": time.perf_counter() - t0}
     (out / "study.json").write_text(json.dumps(result, indent=2) + "\n")
