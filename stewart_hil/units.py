@@ -94,7 +94,9 @@ class Scaling:
 
 # Reports: pose errors with translation in mm and rotation in degrees (as the paper).
 POSE_REPORT_UNITS = ("mm", "mm", "mm", "deg", "deg", "deg")
-_POSE_REPORT_SCALE = np.array([1e3, 1e3, 1e3, 180.0 / math.pi, 180.0 / math.pi, 180.0 / math.pi])
+_MM_PER_M = 1e3
+_DEG_PER_RAD = 180.0 / math.pi
+_POSE_REPORT_SCALE = np.array([_MM_PER_M] * 3 + [_DEG_PER_RAD] * 3)
 
 
 def pose_to_report(q: ArrayLike) -> NDArray[np.float64]:
@@ -108,7 +110,7 @@ LEG_REPORT_UNIT = "mm"
 
 def legs_to_report(y: ArrayLike) -> NDArray[np.float64]:
     """Leg lengths or leg errors (..., 6) in m -> mm."""
-    return np.asarray(y, dtype=float) * 1e3
+    return np.asarray(y, dtype=float) * _MM_PER_M
 
 
 def pose_from_report(q: ArrayLike) -> NDArray[np.float64]:

@@ -21,14 +21,13 @@ from pathlib import Path
 import pytest
 import yaml
 
-from stewart_hil.compare import compare
+from stewart_hil.compare import MOTIONS, compare
 from stewart_hil.config import load_config
 
 pytest.importorskip("mujoco")
 pytestmark = pytest.mark.slow
 
 BOUND = {"deg": 0.1, "mm": 0.7}   # paper section 4.3
-MOTIONS = ("roll", "pitch", "yaw", "surge", "sway", "heave")
 IDENTIFIED = Path(__file__).resolve().parents[1] / "config" / "identified" / "virtual-rig.yaml"
 
 

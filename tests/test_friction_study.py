@@ -82,3 +82,17 @@ def test_a_faulted_run_leaves_its_laws_summary_empty_not_wrong():
     assert s["identified"]["max_mean"] is None
     assert s["identified"]["faulted_arrangements"] == [1]
     assert s["identified_over_nominal"] is None
+
+
+def test_a_bad_leg_law_is_refused_before_any_run(monkeypatch, tmp_path, capsys):
+    bad = dict(IDENT, legs=[dict(g) for g in IDENT["legs"]])
+    bad["legs"][3]["viscous_ns_per_m"] = "fast"
+    f = tmp_path / "friction.yaml"
+    f.write_text(yaml.safe_dump(bad))
+    ran = []
+    monkeypatch.setattr(stewart_hil.compare, "compare", lambda *a, **k: ran.append(a))
+    assert fs.main(["--identified", str(f), "--arrangements", "1", "--out",
+                    str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert ran == [] and len(err) == 1
+    assert str(f) in err[0] and "viscous_ns_per_m" in err[0]

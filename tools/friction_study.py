@@ -36,7 +36,6 @@ import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_IDENTIFIED = ROOT / "config" / "identified" / "virtual-rig-friction.yaml"
-MOTIONS = ("roll", "pitch", "yaw", "surge", "sway", "heave")
 
 
 def arrangements(n: int, seed: int) -> list[list[int]]:
@@ -100,18 +99,19 @@ def main(argv: list[str] | None = None) -> int:
                     "the configured one (default 4)")
     ap.add_argument("--seed", type=int, default=3, help="seed of the permutations")
     ap.add_argument("--jobs", type=int, default=2)
-    ap.add_argument("--motions", default=",".join(MOTIONS))
+    ap.add_argument("--motions", default=None, help="comma-separated (default: the six)")
     ap.add_argument("--identified", default=str(DEFAULT_IDENTIFIED),
                     help="per-leg friction.yaml of identify-friction --cylinders all")
     ap.add_argument("--out", default="friction-study")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     a = ap.parse_args(argv)
 
-    from stewart_hil.compare import compare
+    from stewart_hil.compare import MOTIONS, compare
     from stewart_hil.config import load_config
     from stewart_hil.errors import ConfigError
 
-    motions = tuple(m.strip() for m in a.motions.split(",") if m.strip())
+    motions = (tuple(m.strip() for m in a.motions.split(",") if m.strip()) if a.motions
+               else MOTIONS)
     ident_path = Path(a.identified)
     try:
         ident = yaml.safe_load(ident_path.read_text())
@@ -131,25 +131,33 @@ def main(argv: list[str] | None = None) -> int:
     spread = [float(x) for x in base["rig"]["friction"]["spread"]]
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    t0 = time.perf_counter()
-    rows = []
+    # every arrangement's configuration written and validated before anything runs
+    plan = []
     for k, p in enumerate(arrangements(a.arrangements, a.seed)):
         rig = {"rig": {"friction": {"spread": [spread[j] for j in p]}}}
         laws = {"nominal": rig,
                 "identified": {**rig, "cylinder": {"friction": {"legs": [legs[j] for j in p]}}}}
-        row: dict[str, Any] = {"arrangement": k, "cylinder_on_leg": p,
-                               "spread": rig["rig"]["friction"]["spread"]}
         for name, doc in laws.items():
             d = out / f"a{k}-{name}"
             d.mkdir(exist_ok=True)
             f = d / "config.yaml"
             f.write_text(yaml.safe_dump(doc))
-            print(f"arrangement {k} {p}: {name} ...", file=sys.stderr, flush=True)
-            cfg = load_config(str(f), a.set)
-            rep = compare(cfg, str(f), a.set, d, controllers=("RJTSC",), motions=motions,
-                          jobs=a.jobs, progress=False)
-            row[name] = _scores(rep, motions)
-        rows.append(row)
+            try:
+                cfg = load_config(str(f), a.set)
+            except ConfigError as exc:
+                print(f"{ident_path}: {exc}", file=sys.stderr)
+                return 2
+            plan.append((k, p, name, d, f, cfg))
+    t0 = time.perf_counter()
+    rows: list[dict[str, Any]] = []
+    for k, p, name, d, f, cfg in plan:
+        if not rows or rows[-1]["arrangement"] != k:
+            rows.append({"arrangement": k, "cylinder_on_leg": p,
+                         "spread": [spread[j] for j in p]})
+        print(f"arrangement {k} {p}: {name} ...", file=sys.stderr, flush=True)
+        rep = compare(cfg, str(f), a.set, d, controllers=("RJTSC",), motions=motions,
+                      jobs=a.jobs, progress=False)
+        rows[-1][name] = _scores(rep, motions)
     summary = {m: _summary(rows, m) for m in motions}
     result = {"identified_file": str(ident_path), "sets": a.set, "motions": list(motions),
               "arrangements": rows, "summary": summary, "wall_s": time.perf_counter() - t0}
