@@ -21,6 +21,9 @@ rig:
     # slow random variation of the Coulomb level (fraction, 1 sigma) and its correlation time
     noise_fraction: 0.02
     noise_time_s: 0.5
+  # The true reflected rotor inertia against the nominal cylinder.motor.rotor_inertia_kgm2 the
+  # controllers know (rotor, coupling and screw as built): a factor on it.
+  rotor_inertia_factor: 1.0
   # Sensor side of the drive: noise added to velocity actual (0x606C), m/s 1 sigma.
   velocity_noise_mps: 0.0005
   # Plant integration.

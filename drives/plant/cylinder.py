@@ -49,7 +49,8 @@ class CylinderLaw:
     """Per-leg cylinder parameters of the rig (arrays of shape (n,)), SI.
 
     force_per_torque: 2 pi / P, N per N m. peak_force: the motor's peak torque as a leg force, N.
-    rotor_mass: J_rotor (2 pi / P)^2, kg (0 when built with rotor_inertia=False).
+    rotor_mass: J_rotor (2 pi / P)^2 times rig.rotor_inertia_factor, kg (0 when built with
+    rotor_inertia=False).
     coulomb_offset, coulomb_slope, viscous: the friction law's coefficients with the spread applied.
     stribeck_gain, stribeck_velocity: the low-speed bump (d_f). noise_*: the Coulomb level's slow
     random variation (fraction 1 sigma, correlation time s). legs: which rig cylinders these are.
@@ -81,7 +82,8 @@ class CylinderLaw:
         legs = tuple(int(i) for i in legs)
         spread = np.asarray([f["spread"][i] for i in legs], dtype=float)
         peak = float(c["motor"]["peak_torque_nm"])
-        m_r = float(c["motor"]["rotor_inertia_kgm2"]) * sc.force_per_torque ** 2
+        m_r = (float(c["motor"]["rotor_inertia_kgm2"]) * float(cfg["rig"]["rotor_inertia_factor"])
+               * sc.force_per_torque ** 2)
         return CylinderLaw(
             lead=float(c["screw_lead_m"]), nut_diameter=float(c["nut_diameter_m"]),
             force_per_torque=sc.force_per_torque, peak_torque=peak,

@@ -67,6 +67,7 @@ RULES: dict[str, Rule] = {
     "rig.engine.solver_tolerance": Rule(gt=0.0, le=1e-3),
     "rig.engine.stuck_velocity_mps": Rule(ge=0.0, le=1e-3),
     "rig.velocity_noise_mps": NONNEG,
+    "rig.rotor_inertia_factor": Rule(gt=0.0, le=10.0),
     "rig.max_substep_s": Rule(gt=0.0, le=0.01),
     "rig.integrator": Rule(choices=("implicitfast", "RK4", "Euler", "implicit")),
     "rig.hard_stop_*": POS,
@@ -110,6 +111,23 @@ RULES: dict[str, Rule] = {
     "run.realtime.cpu_affinity": Rule(any_length=True),
     "run.realtime.cpu_affinity.*": Rule(ge=0, le=4096),
     "run.*_s": Rule(ge=0.0, le=3600.0),
+    # quality (force quality, config/quality.yaml; docs/study.md)
+    "quality.highpass_hz": Rule(gt=0.0, le=1e4),
+    "quality.highpass_order": Rule(ge=1, le=12),
+    "quality.window_fraction": Rule(gt=0.0, le=1.0),
+    # uncertainty (the population a study draws, config/uncertainty.yaml; docs/study.md;
+    # checked by stewart_hil.study.uncertainty.check_config)
+    "uncertainty.*.dist": Rule(choices=("uniform", "normal", "loguniform", "fixed")),
+    "uncertainty.*.low": Rule(any_type=True),
+    "uncertainty.*.high": Rule(any_type=True),
+    # study (stewart-hil campaign, config/study.yaml; docs/study.md)
+    "study.bounds.*": Rule(gt=0.0, le=1e4),
+    "study.bootstrap.resamples": Rule(ge=100, le=10**6),
+    "study.bootstrap.confidence": Rule(gt=0.0, lt=1.0),
+    "study.bootstrap.seed": NONNEG,
+    "study.max_retries": Rule(ge=0, le=100),
+    "study.task_cpus": Rule(gt=0.0, le=1024.0),
+    "study.window_per_cpu": Rule(ge=1, le=1000),
     # identify (friction identification protocol, config/identify.yaml)
     "identify.node_index": Rule(ge=0, le=126),
     "identify.period_s": Rule(ge=0.0002, le=0.1),
@@ -280,6 +298,37 @@ def _check_rig(cfg: Config) -> None:
         raise cfg.error("rig.single.initial_length_m", "must lie between the hard stops")
 
 
+def triangle_violation(moments: list[float]) -> str | None:
+    """Why three principal moments of inertia belong to no rigid body, or None if they do: each
+    must be > 0 and no one may exceed the sum of the other two (A + B >= C for every pair)."""
+    if len(moments) != 3 or any(not m > 0.0 for m in moments):
+        return f"principal moments {list(moments)} must be three positive numbers"
+    for i in range(3):
+        a, b, c = moments[(i + 1) % 3], moments[(i + 2) % 3], moments[i]
+        if a + b < c:
+            return (f"no rigid body has these principal moments: {a:g} + {b:g} < {c:g} "
+                    f"(A + B >= C must hold for every pair)")
+    return None
+
+
+def _check_inertia(cfg: Config) -> None:
+    """The rig's and the nominal platform's inertia are a rigid body's (else MuJoCo refuses the
+    rig deep inside a run, and the nominal model is not a body at all)."""
+    for key in ("rig.inertia_kgm2", "platform.inertia_kgm2"):
+        why = triangle_violation([float(v) for v in cfg.get(key)])
+        if why is not None:
+            raise cfg.error(key, why)
+
+
+def _check_quality(cfg: Config) -> None:
+    """The force-quality cutoff lies below the Nyquist frequency of the control period."""
+    nyquist = 0.5 / float(cfg["run"]["period_s"])
+    if not cfg["quality"]["highpass_hz"] < nyquist:
+        raise cfg.error("quality.highpass_hz",
+                        f"{cfg['quality']['highpass_hz']:g} Hz must lie below the Nyquist "
+                        f"frequency {nyquist:g} Hz of run.period_s")
+
+
 def _check_can(cfg: Config) -> None:
     c = cfg["can"]
     if len(set(c["node_ids"])) != len(c["node_ids"]):
@@ -294,6 +343,12 @@ def _check_drive(cfg: Config) -> None:
         raise cfg.error("drive.profile", f"no profile {d['profile']!r} in drive.profiles")
 
 
+def _check_uncertainty(cfg: Config) -> None:
+    from stewart_hil.study.uncertainty import check_config
+
+    check_config(cfg)
+
+
 def _check_faults(cfg: Config) -> None:
     from stewart_hil.inject import check_config
 
@@ -301,5 +356,5 @@ def _check_faults(cfg: Config) -> None:
 
 
 CHECKS: list[CheckFn] = [_check_geometry, _check_friction_bounds, _check_friction_legs,
-                         _check_motor, _check_rig,
-                         _check_can, _check_drive, _check_faults]
+                         _check_motor, _check_rig, _check_inertia, _check_quality,
+                         _check_can, _check_drive, _check_faults, _check_uncertainty]
