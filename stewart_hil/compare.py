@@ -55,6 +55,7 @@ def _one(user_file: str | None, sets: list[str], motion: str, controller: str,
     return {
         "motion": motion, "controller": controller, "dof": DOF[dof],
         "score": te.get(DOF[dof]), "all_dofs": te, "legs": s.get("leg_tracking_errors"),
+        "force_quality": s.get("force_quality"),
         "stop_reason": s.get("stop_reason"),
         "fault": s.get("fault"), "evaluated_cycles": s.get("evaluated_cycles"),
         "cycles": s.get("timing", {}).get("cycles"), "wall_s": wall,
@@ -108,7 +109,8 @@ def _report(cfg: "Config", results: list[dict[str, Any]], controllers: Sequence[
                            "rms_error": sc.get("rms_error"), "unit": sc.get("unit"),
                            "dof": r["dof"], "evaluated_cycles": r["evaluated_cycles"],
                            "stop_reason": r["stop_reason"], "fault": r["fault"],
-                           "all_dofs": r["all_dofs"], "legs": r["legs"]}
+                           "all_dofs": r["all_dofs"], "legs": r["legs"],
+                           "force_quality": r.get("force_quality")}
             settings[c] = r["settings"]
     ratios = {}
     for m in motions:
@@ -152,6 +154,17 @@ def markdown_table(report: dict[str, Any]) -> str:
             g = report["results"][c][m].get("legs") or {}
             cells.append("-" if g.get("max_abs_error") is None else
                          f"{g['max_abs_error']:.4f} / {g['rms_error']:.4f}")
+        lines.append(f"| {c} | " + " | ".join(cells) + " |")
+    lines += ["", "Force quality: leg force rms above the cutoff [N] at its peak frequency [Hz] "
+              "(the middle of the evaluated window; docs/study.md):", "",
+              "| controller | " + " | ".join(motions) + " |", "|---|" + "---|" * len(motions)]
+    for c in report["controllers"]:
+        cells = []
+        for m in motions:
+            fq = report["results"][c][m].get("force_quality") or {}
+            hz = fq.get("force_hf_peak_hz")
+            cells.append("-" if fq.get("force_hf_rms_n") is None else
+                         f"{fq['force_hf_rms_n']:.1f} N" + ("" if hz is None else f" @ {hz:.0f} Hz"))
         lines.append(f"| {c} | " + " | ".join(cells) + " |")
     ratios = report.get("rjtsc_over_best_baseline", {})
     if ratios:

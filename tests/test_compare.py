@@ -103,3 +103,7 @@ def test_report_files_and_keys(cfg, tmp_path):
         legs["max_abs_error_legs"])
     assert (tmp_path / "fig8_translation.png").stat().st_size > 10_000
     assert report["results"]["RJSC"]["heave"]["evaluated_cycles"] > 0
+    fq = data["results"]["RJSC"]["heave"]["force_quality"]
+    assert fq["cutoff_hz"] == cfg["quality"]["highpass_hz"] and fq["force_hf_rms_n"] > 0
+    assert fq["samples"] == round(report["results"]["RJSC"]["heave"]["evaluated_cycles"] / 2)
+    assert "Force quality" in md and " N @ " in md

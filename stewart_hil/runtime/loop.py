@@ -52,6 +52,7 @@ import numpy as np
 from stewart_hil import cia402
 from stewart_hil.errors import CommsError, StewartError
 from stewart_hil.runtime.pacing import Pacer, RealtimeReport, apply_realtime, release_realtime
+from stewart_hil.runtime.quality import run_force_quality
 from stewart_hil.runtime.record import (RunRecord, leg_tracking_errors, percentiles,
                                         tracking_errors)
 from stewart_hil.runtime.safety import (
@@ -782,6 +783,9 @@ def _summary(cfg: "Config", opts: RunOptions, hw: Any, controller: Any, record: 
         "leg_tracking_errors": (leg_tracking_errors(record.cols("y_d"), record.cols("y"), mask)
                                 if mask.any() else None),
         "evaluated_cycles": int(mask.sum()),
+        # --- force quality (issue 14: stewart_hil/runtime/quality.py, docs/study.md) ---
+        "force_quality": run_force_quality(cfg, record.cols("u"), record.cols("y"), mask),
+        # --- end force quality ---
         "fk_failures": int(np.sum(record.col("fk_ok") == 0)),
         "timing": timing,
         "safety": safety,
