@@ -282,6 +282,81 @@ def _setup_compare(p: argparse.ArgumentParser) -> None:
 
 _register("compare", "every controller on every motion against the virtual rig (paper 4.3)",
           _setup_compare, "stewart_hil.cli:cmd_compare")
+def _setup_campaign(p: argparse.ArgumentParser) -> None:
+    _common(p)
+    p.add_argument("action", nargs="?", choices=("report",),
+                   help="'report DIR': write and print the report of a campaign directory")
+    p.add_argument("report_dir", nargs="?", metavar="DIR", help="the campaign directory")
+    p.add_argument("--rigs", type=int, help="how many rigs to draw (config/uncertainty.yaml)")
+    p.add_argument("--seed", type=int, default=0, help="study seed (default 0): rig i of seed S "
+                                                       "is always the same rig")
+    p.add_argument("--controllers", help="comma-separated subset of RJTSC,RJSC,PIDJSC")
+    p.add_argument("--motions", help="comma-separated motions (names in config/trajectories/ "
+                                     "or YAML files); default the paper's six")
+    p.add_argument("--out", metavar="DIR", help="campaign directory (store, rigs, report)")
+    p.add_argument("--address", help="an existing Ray cluster: auto or HOST:PORT (default: a "
+                                     "local Ray on 127.0.0.1, started and stopped here)")
+    p.add_argument("--cpus", "--jobs", dest="cpus", type=int,
+                   help="workers of the local Ray (default: one per core)")
+    p.add_argument("--keep-runs", action="store_true",
+                   help="keep every run's directory under DIR/runs (about 12 MB each)")
+    p.add_argument("--retry-errors", action="store_true",
+                   help="run again the runs whose row has status error")
+
+
+def cmd_campaign(args: argparse.Namespace) -> int:
+    """Every law over randomized rigs as Ray tasks (docs/study.md); or `campaign report DIR`."""
+    from pathlib import Path
+
+    from rich.console import Console
+    from rich.markdown import Markdown
+
+    from stewart_hil.errors import ConfigError
+    from stewart_hil.study.campaign import CONTROLLERS, MOTIONS, run_campaign
+    from stewart_hil.study.report import markdown, write_report
+
+    cfg = load(args)
+    if args.action == "report":
+        if not args.report_dir:
+            raise ConfigError("campaign report", "DIR", "missing: the campaign directory")
+        rep = write_report(Path(args.report_dir), cfg)
+        Console().print(Markdown(markdown(rep, rep.get("meta"))))
+        print(f"report: {Path(args.report_dir) / 'report.md'}")
+        return 0
+    if args.rigs is None or args.rigs < 1:
+        raise ConfigError("--rigs", "", "required: a positive number of rigs")
+    if args.seed < 0:
+        raise ConfigError("--seed", str(args.seed), "must be >= 0")
+    if not args.out:
+        raise ConfigError("--out", "", "required: the campaign directory")
+    if args.cpus is not None and args.cpus < 1:
+        raise ConfigError("--cpus", str(args.cpus), "must be >= 1")
+    if args.cpus is not None and args.address:
+        raise ConfigError("--cpus", str(args.cpus), "applies to the local Ray only (each node "
+                                                    "of a cluster says its own: ray start "
+                                                    "--num-cpus)")
+    ctrls = tuple(c.strip() for c in args.controllers.split(",")) if args.controllers \
+        else CONTROLLERS
+    mots = tuple(m.strip() for m in args.motions.split(",")) if args.motions else MOTIONS
+    out = Path(args.out)
+    ev, rep = run_campaign(cfg, out, rigs=args.rigs, seed=args.seed, controllers=ctrls,
+                           motions=mots, address=args.address, cpus=args.cpus,
+                           keep_runs=args.keep_runs, progress=sys.stdout.isatty(),
+                           retry_errors=args.retry_errors)
+    Console().print(Markdown(markdown(rep, rep.get("meta"))))
+    print(f"campaign directory: {out} ({ev.ran} runs now, {ev.skipped} from the store; "
+          f"{ev.wall_s:.0f} s)")
+    if ev.interrupted:
+        print(f"stewart-hil campaign: stopped by a signal; {len(ev.rows)} runs are in the store, "
+              f"the same command resumes", file=sys.stderr)
+        return 128 + int(ev.signal or 2)
+    return 0
+
+
+_register("campaign", "every law over randomized rigs as Ray tasks, resumable; 'campaign "
+          "report DIR' for the statistics", _setup_campaign, "stewart_hil.cli:cmd_campaign")
+
+
 def _setup_identify(p: argparse.ArgumentParser) -> None:
     _common(p)
     _bus_args(p)

@@ -1,0 +1,552 @@
+"""The campaign engine: many lockstep runs as Ray tasks, resumable, every outcome a row.
+
+The engine is :func:`evaluate`: it takes a list of :class:`RunSpec` (a rig configuration, a
+controller, a motion, overrides) and returns one row per spec, running only those the store does
+not hold yet. ``stewart-hil campaign`` (:func:`run_campaign`) builds the specs from the rig
+population of ``config/uncertainty.yaml``; a tuner builds them from its trials.
+
+- Each run is :func:`execute`: a full ``stewart-hil sim`` run (lockstep, in-process virtual rig,
+  over CAN) in a temporary directory that is deleted once its summary is read (``keep_runs`` keeps
+  it); it never raises: a run that faults or raises is a row with its reason.
+- Each run is a Ray task. Ray resubmits a task whose worker process died (``max_retries``); a
+  task lost beyond that is a row too (status ``error``), never a gap.
+- The driver records each row in the store in its own transaction the moment its task finishes:
+  a campaign killed at any moment (SIGKILL included) keeps every row it had, and the same
+  command again runs only what is missing. Ctrl-C (or SIGTERM) stops at once: the tasks in
+  flight are cancelled, the store stays as it was after its last row; a second Ctrl-C raises.
+
+Without an address the engine starts a local Ray bound to 127.0.0.1 (no dashboard, one worker
+per core) and stops it at the end; with one it joins that cluster (``auto``: the one
+``ray start`` left on this machine). docs/study.md has the details.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import signal
+import socket
+import tempfile
+import threading
+import time
+from collections import deque
+from contextlib import contextmanager
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Callable, Iterator, Sequence
+
+from stewart_hil.errors import ConfigError
+
+if TYPE_CHECKING:
+    from stewart_hil.config.loader import Config
+    from stewart_hil.study.store import Store
+
+DOF = ("surge", "sway", "heave", "roll", "pitch", "yaw")
+CONTROLLERS = ("RJTSC", "RJSC", "PIDJSC")
+MOTIONS = ("roll", "pitch", "yaw", "surge", "sway", "heave")
+#: the longest reason text a row keeps (characters)
+REASON_CHARS = 500
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run of a campaign.
+
+    ``config_text``: a complete configuration file (YAML text, merged over the defaults as
+    ``--config`` would be); ``overrides``: ``--set`` expressions applied after it;
+    ``motion``: the label rows carry (a name in config/trajectories/, or a file's stem);
+    ``motion_source``: what was asked for (a name or a path); ``motion_text``: a file motion's
+    text, shipped to the worker (None for a name); ``params``: columns copied into the row (the
+    drawn parameters), not part of the key; ``max_cycles``: stop after this many cycles (tests).
+    """
+
+    rig_index: int
+    config_text: str
+    controller: str
+    motion: str
+    motion_source: str
+    motion_text: str | None = None
+    overrides: tuple[str, ...] = ()
+    params: dict[str, float] = field(default_factory=dict, compare=False, hash=False)
+    max_cycles: int | None = None
+
+    @property
+    def key(self) -> str:
+        """A hash of everything that defines the run (not of ``params``, which follow from it)."""
+        ident = [self.config_text, self.controller, self.motion,
+                 self.motion_text if self.motion_text is not None else self.motion_source,
+                 list(self.overrides), self.max_cycles]
+        return hashlib.sha256(json.dumps(ident).encode()).hexdigest()[:24]
+
+    def identity(self) -> dict[str, Any]:
+        """The columns every row of this spec carries, whatever became of the run."""
+        return {"run_key": self.key, "rig_index": self.rig_index, "controller": self.controller,
+                "motion": self.motion, "motion_source": self.motion_source,
+                "overrides": json.dumps(list(self.overrides)), **self.params}
+
+
+# ------------------------------------------------------------------------------------------------
+# One run (in a worker process; no Ray here).
+
+
+_VERSION: list[str] = []
+
+
+def code_version() -> str:
+    """``git describe --always --dirty`` of the checkout the code runs from, else the installed
+    package's version (cached per process)."""
+    if _VERSION:
+        return _VERSION[0]
+    import subprocess
+
+    root = Path(__file__).resolve().parents[2]
+    version = ""
+    if (root / ".git").exists():
+        try:
+            version = subprocess.run(["git", "-C", str(root), "describe", "--always", "--dirty",
+                                      "--tags"], capture_output=True, text=True, timeout=10,
+                                     check=False).stdout.strip()
+        except (OSError, subprocess.SubprocessError):
+            version = ""
+    if not version:
+        from importlib.metadata import PackageNotFoundError, version as pkg_version
+
+        try:
+            version = pkg_version("stewart-hil")
+        except PackageNotFoundError:
+            version = "unknown"
+    _VERSION.append(version)
+    return version
+
+
+def config_hash(data: Any) -> str:
+    """sha256 of a configuration tree as canonical JSON (sorted keys)."""
+    return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()
+
+
+def _one_line(text: str) -> str:
+    line = " ".join(str(text).split())
+    return line[:REASON_CHARS]
+
+
+def summary_row(summary: dict[str, Any], dof: str) -> dict[str, Any]:
+    """The store's figures of one run's summary (run.json): every DOF's max and rms error, the
+    commanded DOF's, the legs', the force quality, the stop."""
+    te = summary.get("tracking_errors") or {}
+    row: dict[str, Any] = {"dof": dof, "stop_reason": summary.get("stop_reason"),
+                           "fault": int(bool(summary.get("fault"))),
+                           "evaluated_cycles": summary.get("evaluated_cycles"),
+                           "cycles": (summary.get("timing") or {}).get("cycles")}
+    for d in DOF:
+        e = te.get(d) or {}
+        row[f"e_{d}_max"] = e.get("max_abs_error")
+        row[f"e_{d}_rms"] = e.get("rms_error")
+    own = te.get(dof) or {}
+    row["max_abs_error"] = own.get("max_abs_error")
+    row["rms_error"] = own.get("rms_error")
+    row["unit"] = own.get("unit")
+    legs = summary.get("leg_tracking_errors") or {}
+    row["leg_max_mm"] = legs.get("max_abs_error")
+    row["leg_rms_mm"] = legs.get("rms_error")
+    for i in range(6):
+        mx = legs.get("max_abs_error_legs") or [None] * 6
+        rms = legs.get("rms_error_legs") or [None] * 6
+        row[f"leg{i}_max_mm"] = mx[i]
+        row[f"leg{i}_rms_mm"] = rms[i]
+    fq = summary.get("force_quality") or {}
+    for k in ("force_hf_rms_n", "force_hf_peak_hz", "motion_hf_rms_um", "force_rms_n",
+              "force_ac_rms_n", "force_peak_n", "force_peak_ratio", "saturated_cycles",
+              "samples"):
+        row[f"fq_{k}"] = fq.get(k)
+    return row
+
+
+RUN_DIR_PREFIX = "stewart-hil-run-"
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def sweep_run_dirs(parent: Path | None = None) -> int:
+    """Delete the temporary run directories of worker processes that are gone (killed mid-run:
+    a cancelled task, a dead worker, a killed node); return how many. Each is named
+    ``stewart-hil-run-PID-...`` after the process that made it."""
+    parent = Path(parent or tempfile.gettempdir())
+    n = 0
+    for d in parent.glob(f"{RUN_DIR_PREFIX}*-*"):
+        pid = d.name[len(RUN_DIR_PREFIX):].split("-", 1)[0]
+        if pid.isdigit() and int(pid) != os.getpid() and not _pid_alive(int(pid)):
+            shutil.rmtree(d, ignore_errors=True)
+            n += 1
+    return n
+
+
+def execute(spec: RunSpec, keep_dir: str | None = None) -> dict[str, Any]:
+    """Run ``spec`` (a lockstep ``stewart-hil sim`` run) and return its row; never raises for
+    what the run does (a fault or an exception is a row with status ``fault``/``error`` and its
+    reason). The run directory is deleted unless ``keep_dir`` is given (then it is moved there)."""
+    t0 = time.perf_counter()
+    row: dict[str, Any] = spec.identity()
+    row.update({"node": f"{socket.gethostname()}:{os.getpid()}", "code_version": code_version()})
+    sweep_run_dirs()
+    tmp = Path(tempfile.mkdtemp(prefix=f"{RUN_DIR_PREFIX}{os.getpid()}-"))
+    try:
+        from stewart_hil.config import load_config
+        from stewart_hil.runtime.loop import RunOptions
+        from stewart_hil.runtime.sim import simulate
+        from stewart_hil.trajectory import load_trajectory
+
+        cfg_file = tmp / "rig.yaml"
+        cfg_file.write_text(spec.config_text)
+        motion = spec.motion_source
+        if spec.motion_text is not None:
+            motion = str(tmp / f"{spec.motion}.yaml")
+            Path(motion).write_text(spec.motion_text)
+        cfg = load_config(cfg_file, list(spec.overrides) + ["can.commissioning=write"])
+        row["config_hash"] = config_hash(cfg.to_dict())
+        dof = DOF[load_trajectory(motion, cfg).commanded_dofs[0]]
+        opts = RunOptions(trajectory=motion, controller=spec.controller, lockstep=True,
+                          out_dir=tmp / "run", plots=False, live=False, handle_signals=False,
+                          max_cycles=spec.max_cycles)
+        res = simulate(cfg, opts, echo=lambda line: None)
+        row.update(summary_row(res.summary, dof))
+        row["exit_code"] = int(res.exit_code)
+        if res.summary.get("fault") or res.exit_code == 1:
+            row["status"] = "fault"
+        elif res.exit_code == 0:
+            row["status"] = "ok"
+        else:
+            row["status"] = "error"
+        row["reason"] = _one_line(res.summary.get("stop_reason") or f"exit {res.exit_code}")
+        if keep_dir is not None:
+            dest = Path(keep_dir) / f"rig{spec.rig_index:04d}-{spec.controller}-{spec.motion}-" \
+                                    f"{spec.key[:8]}"
+            if dest.exists():
+                shutil.rmtree(dest)
+            dest.parent.mkdir(parents=True, exist_ok=True)
+            shutil.move(str(tmp / "run"), str(dest))
+    except Exception as exc:  # noqa: BLE001 - every outcome is a row
+        row["status"] = "error"
+        row["reason"] = _one_line(f"{type(exc).__name__}: {exc}")
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    row["wall_s"] = time.perf_counter() - t0
+    return row
+
+
+def lost_row(spec: RunSpec, exc: BaseException, attempts: int) -> dict[str, Any]:
+    """The row of a task Ray gave up on (its worker died ``attempts`` times, or its node)."""
+    row = spec.identity()
+    first = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+    row.update({"status": "error", "reason": _one_line(
+        f"task lost after {attempts} attempts: {type(exc).__name__}: {first}")})
+    return row
+
+
+# ------------------------------------------------------------------------------------------------
+# Ray.
+
+
+@contextmanager
+def ray_session(address: str | None = None, cpus: int | None = None) -> Iterator[Any]:
+    """The ``ray`` module, initialised: the caller's session if one is up; else a local Ray on
+    127.0.0.1 with ``cpus`` CPUs (default: one per core), no dashboard; else (``address``) the
+    cluster there. Shut down at the end if this function started or joined it."""
+    from stewart_hil.study.ray_node import keep_loopback, quiet_env
+
+    quiet_env()
+    import logging
+
+    import ray
+
+    if ray.is_initialized():
+        yield ray
+        return
+    try:
+        if address is None:
+            with keep_loopback():
+                ray.init(address="local", num_cpus=int(cpus or os.cpu_count() or 1),
+                         include_dashboard=False, _node_ip_address="127.0.0.1",
+                         logging_level=logging.WARNING, log_to_driver=False)
+        else:
+            with keep_loopback():      # a driver on a loopback cluster's machine stays there
+                ray.init(address=address, logging_level=logging.WARNING, log_to_driver=False)
+    except (ConnectionError, RuntimeError, ValueError) as exc:
+        raise ConfigError("--address", address or "local",
+                          f"cannot start or reach Ray: {_one_line(str(exc))}") from exc
+    try:
+        yield ray
+    finally:
+        ray.shutdown()
+
+
+class _StopFlag:
+    """The first SIGINT/SIGTERM sets the flag (the loop stops cleanly); a second SIGINT raises
+    KeyboardInterrupt. Installed only in the main thread, restored on exit."""
+
+    def __init__(self) -> None:
+        self.set = False
+        self.signal: int | None = None
+        self._old: dict[int, Any] = {}
+
+    def __enter__(self) -> "_StopFlag":
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self._old[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def _handle(self, signum: int, frame: Any) -> None:
+        if self.set and signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        self.set = True
+        self.signal = signum
+
+    def __exit__(self, *exc: Any) -> None:
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+
+
+@dataclass
+class Evaluation:
+    """What :func:`evaluate` did: ``rows`` per spec key (the store's and the new ones), how many
+    ran now, how many were in the store already, whether a signal stopped it (and which)."""
+
+    rows: dict[str, dict[str, Any]]
+    ran: int
+    skipped: int
+    interrupted: bool = False
+    signal: int | None = None
+    wall_s: float = 0.0
+
+    def ordered(self, specs: Sequence[RunSpec]) -> list[dict[str, Any]]:
+        return [self.rows[s.key] for s in specs if s.key in self.rows]
+
+
+Runner = Callable[[RunSpec, "str | None"], dict[str, Any]]
+
+
+def _ray_task(runner: Runner, spec: RunSpec, keep_dir: str | None) -> dict[str, Any]:
+    """The body of every Ray task: the runner's row plus the Ray node it ran on."""
+    row = runner(spec, keep_dir)
+    try:
+        import ray
+
+        row["ray_node"] = ray.get_runtime_context().get_node_id()[:16]
+    except Exception:  # noqa: BLE001 - outside Ray (tests call this directly)
+        row.setdefault("ray_node", None)
+    return row
+
+
+def evaluate(specs: Sequence[RunSpec], store: "Store | None" = None, *,
+             address: str | None = None, cpus: int | None = None, max_retries: int = 2,
+             task_cpus: float = 1.0, window_per_cpu: int = 2, keep_runs: Path | None = None,
+             progress: bool = False, retry_errors: bool = False, runner: Runner | None = None,
+             label: str = "runs") -> Evaluation:
+    """Run every spec the store does not hold yet as a Ray task; return a row for every spec.
+
+    ``store``: rows are read from it and each new row is written to it as its task finishes
+    (None: nothing is kept beyond the return value). ``retry_errors``: rows of status ``error``
+    are run again. ``runner(spec, keep_dir)`` replaces :func:`execute` (it must return a row and
+    not raise). ``address``/``cpus``: see :func:`ray_session`. Other options: docs/study.md.
+    """
+    t0 = time.perf_counter()
+    uniq: dict[str, RunSpec] = {}
+    for s in specs:
+        uniq.setdefault(s.key, s)
+    rows: dict[str, dict[str, Any]] = {}
+    if store is not None:
+        if retry_errors:
+            store.delete([k for k in store.error_keys() if k in uniq])
+        rows = {r["run_key"]: r for r in store.rows() if r["run_key"] in uniq}
+    todo = deque(s for k, s in uniq.items() if k not in rows)
+    skipped = len(uniq) - len(todo)
+    ran = 0
+    if not todo:
+        return Evaluation(rows, 0, skipped, wall_s=time.perf_counter() - t0)
+    keep = str(keep_runs.resolve()) if keep_runs is not None else None
+    fn = runner or execute
+    with ray_session(address, cpus) as ray, _StopFlag() as stop, \
+            _progress(progress, len(uniq), skipped, label) as bar:
+        task = ray.remote(num_cpus=task_cpus, max_retries=max_retries)(_ray_task)
+        pending: dict[Any, RunSpec] = {}
+        last_cpus, cpus_at = 1.0, 0.0
+        while (todo or pending) and not stop.set:
+            now = time.monotonic()
+            if now - cpus_at > 2.0:
+                last_cpus = float(ray.cluster_resources().get("CPU", 1.0))
+                cpus_at = now
+            limit = max(1, int(window_per_cpu * max(last_cpus / task_cpus, 1.0)))
+            while todo and len(pending) < limit:
+                s = todo.popleft()
+                pending[task.remote(fn, s, keep)] = s
+            ready, _ = ray.wait(list(pending), num_returns=1, timeout=0.5)
+            if ready:
+                rest = [r for r in pending if r not in ready]
+                more, _ = ray.wait(rest, num_returns=len(rest), timeout=0) if rest else ([], [])
+                ready = list(ready) + list(more)
+            for ref in ready:
+                s = pending.pop(ref)
+                try:
+                    row = ray.get(ref)
+                except Exception as exc:  # noqa: BLE001 - a lost task is a row
+                    row = lost_row(s, exc, max_retries + 1)
+                row = {**s.identity(), **row}
+                if store is not None:
+                    store.put(row)
+                rows[s.key] = row
+                ran += 1
+                bar.advance(row)
+        if stop.set and pending:
+            for ref in pending:
+                try:
+                    ray.cancel(ref, force=True)
+                except Exception:  # noqa: BLE001 - cancelling is best effort
+                    pass
+    return Evaluation(rows, ran, skipped, interrupted=stop.set, signal=stop.signal,
+                      wall_s=time.perf_counter() - t0)
+
+
+class _Bar:
+    def __init__(self, prog: Any, task: Any) -> None:
+        self.prog, self.task = prog, task
+        self.faults = 0
+        self.errors = 0
+
+    def advance(self, row: dict[str, Any]) -> None:
+        if row.get("status") == "fault":
+            self.faults += 1
+        elif row.get("status") == "error":
+            self.errors += 1
+        if self.prog is not None:
+            self.prog.update(self.task, advance=1,
+                             description=f"runs ({self.faults} faults, {self.errors} errors)")
+
+
+@contextmanager
+def _progress(enabled: bool, total: int, done: int, label: str) -> Iterator[_Bar]:
+    """A rich progress bar over the runs with ETA (nothing when disabled)."""
+    if not enabled:
+        yield _Bar(None, None)
+        return
+    from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
+                               TimeElapsedColumn, TimeRemainingColumn)
+
+    with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                  TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn()) as prog:
+        task = prog.add_task(label, total=total, completed=done)
+        prog.start_task(task)
+        yield _Bar(prog, task)
+
+
+# ------------------------------------------------------------------------------------------------
+# stewart-hil campaign.
+
+
+def motion_spec(motion: str, cfg: "Config") -> tuple[str, str, str | None]:
+    """(label, source, text) of a motion: a name in config/trajectories/ travels as its name,
+    a file as its text (so a worker on another machine runs the same motion). Validated."""
+    from stewart_hil.trajectory import load_trajectory
+    from stewart_hil.trajectory.loader import resolve
+
+    load_trajectory(motion, cfg)           # every motion checked before anything runs
+    path, _ = resolve(motion, cfg)
+    from stewart_hil.trajectory.loader import trajectory_dir
+
+    if path.resolve().parent == trajectory_dir(cfg).resolve():
+        return path.stem, path.stem, None
+    return path.stem, str(motion), path.read_text()
+
+
+def rig_file(out_dir: Path, index: int) -> Path:
+    return out_dir / "rigs" / f"rig-{index:04d}.yaml"
+
+
+def prepare_rigs(cfg: "Config", out_dir: Path, seed: int, rigs: int,
+                 store: "Store | None" = None) -> list[tuple[str, dict[str, float]]]:
+    """Draw rigs 0..rigs-1 of ``seed``, write each as ``DIR/rigs/rig-NNNN.yaml`` (a complete
+    configuration file), validate each as ``stewart-hil sim --config`` would (a one-line error
+    naming the file) and return (config text, parameter columns) per rig."""
+    from stewart_hil.config import load_config
+    from stewart_hil.study.uncertainty import draw, parameter_columns, rig_config_text
+
+    out: list[tuple[str, dict[str, float]]] = []
+    (out_dir / "rigs").mkdir(parents=True, exist_ok=True)
+    for i in range(rigs):
+        values = draw(cfg, seed, i)
+        header = (f"rig {i} of study seed {seed} (stewart-hil campaign; config/uncertainty.yaml)"
+                  f"\nre-run by hand: stewart-hil sim --config {rig_file(out_dir, i).name} "
+                  f"--controller RJTSC --trajectory roll")
+        text = rig_config_text(cfg, seed, i, header)
+        path = rig_file(out_dir, i)
+        if not path.exists() or path.read_text() != text:
+            path.write_text(text)
+        load_config(path)
+        params = parameter_columns(values)
+        if store is not None:
+            store.put_rig(i, params, text)
+        out.append((text, params))
+    return out
+
+
+def campaign_specs(rigs: Sequence[tuple[str, dict[str, float]]], controllers: Sequence[str],
+                   motions: Sequence[tuple[str, str, str | None]],
+                   overrides: Sequence[str] = (), max_cycles: int | None = None) -> list[RunSpec]:
+    """Every (rig, motion, controller) of a campaign, rig-major (the first rigs finish first)."""
+    return [RunSpec(i, text, c, label, source, mtext, tuple(overrides), params, max_cycles)
+            for i, (text, params) in enumerate(rigs)
+            for (label, source, mtext) in motions for c in controllers]
+
+
+def run_campaign(cfg: "Config", out_dir: Path, *, rigs: int, seed: int,
+                 controllers: Sequence[str] = CONTROLLERS, motions: Sequence[str] = MOTIONS,
+                 address: str | None = None, cpus: int | None = None, keep_runs: bool = False,
+                 progress: bool = False, retry_errors: bool = False,
+                 max_cycles: int | None = None) -> tuple[Evaluation, dict[str, Any]]:
+    """``stewart-hil campaign``: draw the rigs, run what the store lacks, write the report.
+    Returns the evaluation and the report (``report.json``/``report.md``/box plots in DIR)."""
+    from stewart_hil.study.report import write_report
+    from stewart_hil.study.store import Store
+
+    for c in controllers:
+        if c not in CONTROLLERS:
+            raise ConfigError("--controllers", c, f"unknown controller (one of "
+                                                  f"{', '.join(CONTROLLERS)})")
+    mspecs = [motion_spec(m, cfg) for m in motions]
+    labels = [m[0] for m in mspecs]
+    if len(set(labels)) != len(labels):
+        raise ConfigError("--motions", ",".join(motions), "two motions share a name")
+    fingerprint = {"seed": int(seed), "config_hash": config_hash(cfg.to_dict())}
+    with Store(out_dir) as store:
+        meta = store.meta()
+        if meta and {k: meta.get(k) for k in fingerprint} != fingerprint:
+            raise ConfigError(str(store.path), "", f"holds a campaign of seed {meta.get('seed')} "
+                                                   f"with another configuration; use another "
+                                                   f"--out, or the same --seed/--config/--set")
+        if not meta:
+            store.set_meta({**fingerprint, "created": time.strftime("%Y-%m-%dT%H:%M:%SZ",
+                                                                    time.gmtime()),
+                            "code_version": code_version()})
+        drawn = prepare_rigs(cfg, out_dir, seed, rigs, store)
+        specs = campaign_specs(drawn, controllers, mspecs, max_cycles=max_cycles)
+        s = cfg["study"]
+        ev = evaluate(specs, store, address=address, cpus=cpus, max_retries=int(s["max_retries"]),
+                      task_cpus=float(s["task_cpus"]), window_per_cpu=int(s["window_per_cpu"]),
+                      keep_runs=(out_dir / "runs") if keep_runs else None, progress=progress,
+                      retry_errors=retry_errors)
+        store.set_meta({"rigs": max(int(meta.get("rigs", 0) or 0), int(rigs))})
+    report = write_report(out_dir, cfg)
+    return ev, report
+
+
+def spec_dict(spec: RunSpec) -> dict[str, Any]:
+    """A spec as plain data (JSON)."""
+    return asdict(spec)
