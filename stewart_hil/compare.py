@@ -164,7 +164,8 @@ def markdown_table(report: dict[str, Any]) -> str:
             fq = report["results"][c][m].get("force_quality") or {}
             hz = fq.get("force_hf_peak_hz")
             cells.append("-" if fq.get("force_hf_rms_n") is None else
-                         f"{fq['force_hf_rms_n']:.1f} N" + ("" if hz is None else f" @ {hz:.0f} Hz"))
+                         f"{fq['force_hf_rms_n']:.1f} N"
+                         + ("" if hz is None else f" @ {hz:.0f} Hz"))
         lines.append(f"| {c} | " + " | ".join(cells) + " |")
     ratios = report.get("rjtsc_over_best_baseline", {})
     if ratios:

@@ -4,7 +4,8 @@ Sign convention, per leg: positive is extension. The motor force u = 2 pi T / P 
 saturated at the motor's peak) pushes the leg out; the leg pushes the load with the axial load
 F_L (compression positive: a leg carrying the platform's weight has F_L > 0); the equivalent
 friction u_f (eq. 1, the friction of the nut reduced to the leg's axis) opposes the motion.
-With the rotor's inertia reflected through the screw, m_r = J_rotor (2 pi / P)^2:
+With the rotor's inertia reflected through the screw, m_r = J_rotor (2 pi / P)^2 (times
+``rig.rotor_inertia_factor``):
 
     m_r y_ddot = u - u_f - F_L                                  (eq. 1 plus the rotor)
 

@@ -135,7 +135,8 @@ def force_limit(cfg: "Config") -> float:
     ``control.force_fraction`` (N; 3468 N on the default cylinder)."""
     from stewart_hil.units import Scaling
 
-    peak = float(Scaling.from_config(cfg).torque_to_force(cfg["cylinder"]["motor"]["peak_torque_nm"]))
+    torque = cfg["cylinder"]["motor"]["peak_torque_nm"]
+    peak = float(Scaling.from_config(cfg).torque_to_force(torque))
     return peak * float(cfg["control"]["force_fraction"])
 
 

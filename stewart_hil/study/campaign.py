@@ -350,13 +350,15 @@ def evaluate(specs: Sequence[RunSpec], store: "Store | None" = None, *,
              address: str | None = None, cpus: int | None = None, max_retries: int = 2,
              task_cpus: float = 1.0, window_per_cpu: int = 2, keep_runs: Path | None = None,
              progress: bool = False, retry_errors: bool = False, runner: Runner | None = None,
-             label: str = "runs") -> Evaluation:
+             max_in_flight: int | None = None, label: str = "runs") -> Evaluation:
     """Run every spec the store does not hold yet as a Ray task; return a row for every spec.
 
     ``store``: rows are read from it and each new row is written to it as its task finishes
     (None: nothing is kept beyond the return value). ``retry_errors``: rows of status ``error``
     are run again. ``runner(spec, keep_dir)`` replaces :func:`execute` (it must return a row and
-    not raise). ``address``/``cpus``: see :func:`ray_session`. Other options: docs/study.md.
+    not raise). ``max_in_flight`` caps the tasks submitted at once (default ``window_per_cpu``
+    per cluster CPU). ``address``/``cpus``: see :func:`ray_session`. Other options:
+    docs/study.md.
     """
     t0 = time.perf_counter()
     uniq: dict[str, RunSpec] = {}
@@ -385,6 +387,8 @@ def evaluate(specs: Sequence[RunSpec], store: "Store | None" = None, *,
                 last_cpus = float(ray.cluster_resources().get("CPU", 1.0))
                 cpus_at = now
             limit = max(1, int(window_per_cpu * max(last_cpus / task_cpus, 1.0)))
+            if max_in_flight is not None:
+                limit = max(1, min(limit, int(max_in_flight)))
             while todo and len(pending) < limit:
                 s = todo.popleft()
                 pending[task.remote(fn, s, keep)] = s

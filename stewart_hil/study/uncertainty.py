@@ -1,4 +1,4 @@
-"""The uncertainty model (``config/uncertainty.yaml``): random rigs, reproducible and physically valid.
+"""The uncertainty model (``config/uncertainty.yaml``): random rigs, reproducible and valid.
 
 Every entry of the ``uncertainty`` section draws the ``rig.*`` key of the same path. A draw is a
 function of (study seed, rig index, key) alone: each key has its own random stream,
