@@ -116,3 +116,15 @@ def test_run_force_quality_reads_the_configuration(cfg):
     other = cfg.with_overrides(["quality.highpass_hz=80", "quality.window_fraction=1.0"])
     q2 = run_force_quality(other, u, y, window)
     assert q2["samples"] == 2000 and q2["force_hf_rms_n"] < 0.2 * q["force_hf_rms_n"]
+
+
+def test_a_period_too_long_for_the_cutoff_gives_no_high_pass_figures(cfg):
+    slow = cfg.with_overrides(["run.period_s=0.04"])            # Nyquist 12.5 Hz < 30 Hz
+    n = 400
+    u = 10.0 * np.sin(2 * math.pi * 5.0 * np.arange(n) * 0.04)[:, None] * np.ones(6)
+    q = run_force_quality(slow, u, np.zeros_like(u), np.ones(n, dtype=bool))
+    assert q["force_hf_rms_n"] is None and q["force_hf_peak_hz"] is None
+    assert q["motion_hf_rms_um"] is None and "Nyquist" in q["note"]
+    rows = middle(np.ones(n, dtype=bool), 0.5)
+    assert q["force_peak_n"] == pytest.approx(float(np.max(np.abs(u[rows]))))
+    assert q["samples"] == 200 and q["cutoff_hz"] == 30.0

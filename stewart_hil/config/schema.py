@@ -320,15 +320,6 @@ def _check_inertia(cfg: Config) -> None:
             raise cfg.error(key, why)
 
 
-def _check_quality(cfg: Config) -> None:
-    """The force-quality cutoff lies below the Nyquist frequency of the control period."""
-    nyquist = 0.5 / float(cfg["run"]["period_s"])
-    if not cfg["quality"]["highpass_hz"] < nyquist:
-        raise cfg.error("quality.highpass_hz",
-                        f"{cfg['quality']['highpass_hz']:g} Hz must lie below the Nyquist "
-                        f"frequency {nyquist:g} Hz of run.period_s")
-
-
 def _check_can(cfg: Config) -> None:
     c = cfg["can"]
     if len(set(c["node_ids"])) != len(c["node_ids"]):
@@ -356,5 +347,5 @@ def _check_faults(cfg: Config) -> None:
 
 
 CHECKS: list[CheckFn] = [_check_geometry, _check_friction_bounds, _check_friction_legs,
-                         _check_motor, _check_rig, _check_inertia, _check_quality,
+                         _check_motor, _check_rig, _check_inertia,
                          _check_can, _check_drive, _check_faults, _check_uncertainty]

@@ -144,14 +144,26 @@ def run_force_quality(cfg: "Config", u: ArrayLike, y: ArrayLike,
                       window: ArrayLike) -> dict[str, Any] | None:
     """:func:`force_quality` of a run's record: ``u`` and ``y`` (cycles, 6) over the middle
     ``quality.window_fraction`` of the evaluated ``window`` (a boolean per cycle), with the
-    cutoff and order of ``quality.*``; None for a run without an evaluated window."""
+    cutoff and order of ``quality.*``; None for a run without an evaluated window. A period
+    whose Nyquist frequency does not exceed the cutoff has no content above it to measure: the
+    high-pass figures are None then (``note`` says why), the others are given."""
     q = cfg["quality"]
     rows = middle(window, float(q["window_fraction"]))
     if not rows.any():
         return None
-    out = force_quality(np.asarray(u)[rows], np.asarray(y)[rows], float(cfg["run"]["period_s"]),
-                        force_limit(cfg), cutoff_hz=float(q["highpass_hz"]),
+    period = float(cfg["run"]["period_s"])
+    cutoff = float(q["highpass_hz"])
+    nyquist = 0.5 / period
+    measurable = cutoff < nyquist
+    out = force_quality(np.asarray(u)[rows], np.asarray(y)[rows], period, force_limit(cfg),
+                        cutoff_hz=cutoff if measurable else 0.5 * nyquist,
                         order=int(q["highpass_order"]))
+    if not measurable:
+        for k in ("force_hf_rms_n", "force_hf_peak_hz", "motion_hf_rms_um"):
+            out[k] = None
+        out["cutoff_hz"] = cutoff
+        out["note"] = (f"quality.highpass_hz {cutoff:g} Hz is not below the Nyquist frequency "
+                       f"{nyquist:g} Hz of run.period_s: nothing above it to measure")
     out["window_fraction"] = float(q["window_fraction"])
     out["force_limit_n"] = force_limit(cfg)
     return out

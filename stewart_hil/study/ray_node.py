@@ -28,9 +28,17 @@ def quiet_env() -> None:
 def keep_loopback() -> Iterator[None]:
     """While inside, Ray keeps a loopback node address instead of resolving it outward."""
     import ray._private.services as services
-    from ray._common.network_utils import is_localhost
 
-    original = services.resolve_ip_for_localhost
+    try:
+        from ray._common.network_utils import is_localhost
+    except ImportError:      # another Ray: the same test
+        def is_localhost(host: str) -> bool:
+            return host in ("localhost", "127.0.0.1", "::1")
+
+    original = getattr(services, "resolve_ip_for_localhost", None)
+    if original is None:     # a Ray that does not resolve loopback addresses outward
+        yield
+        return
 
     def resolve(host: str) -> str:
         return host if host and is_localhost(host) else original(host)
