@@ -200,6 +200,15 @@ def test_a_dead_workers_task_is_retried_and_a_lost_task_is_a_row(local_ray, base
     assert row["status"] == "error" and row["reason"].startswith("task lost after 2 attempts")
     assert row["run_key"] == lost.key and row["controller"] == "RJTSC"
 
+    def raises(spec, keep):
+        raise ValueError("a runner that raises")
+
+    with Store(tmp_path / "c") as st:
+        evaluate([lost], st, runner=raises, max_retries=1)
+        row = st.rows()[0]
+    assert row["status"] == "error" and row["reason"].startswith("the task raised")
+    assert "a runner that raises" in row["reason"]
+
 
 def test_execute_alone_matches_the_ray_task(study, base_cfg, motion):
     """The bare run (no Ray: what the bench measures Ray against) gives the same row."""

@@ -25,6 +25,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
 import shutil
 import signal
 import socket
@@ -126,8 +127,11 @@ def config_hash(data: Any) -> str:
     return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()
 
 
+_ANSI = re.compile(r"\x1b\[[0-9;]*m")
+
+
 def _one_line(text: str) -> str:
-    line = " ".join(str(text).split())
+    line = " ".join(_ANSI.sub("", str(text)).split())
     return line[:REASON_CHARS]
 
 
@@ -243,12 +247,17 @@ def execute(spec: RunSpec, keep_dir: str | None = None) -> dict[str, Any]:
     return row
 
 
-def lost_row(spec: RunSpec, exc: BaseException, attempts: int) -> dict[str, Any]:
-    """The row of a task Ray gave up on (its worker died ``attempts`` times, or its node)."""
+def lost_row(spec: RunSpec, exc: BaseException, attempts: int,
+             raised: bool = False) -> dict[str, Any]:
+    """The row of a task that returned no row: Ray gave up on it (its worker or node died
+    ``attempts`` times), or a custom runner raised."""
     row = spec.identity()
+    cause = getattr(exc, "cause", None) if raised else None
+    if isinstance(cause, BaseException):      # RayTaskError: what the runner raised
+        exc = cause
     first = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
-    row.update({"status": "error", "reason": _one_line(
-        f"task lost after {attempts} attempts: {type(exc).__name__}: {first}")})
+    what = "the task raised" if raised else f"task lost after {attempts} attempts"
+    row.update({"status": "error", "reason": _one_line(f"{what}: {type(exc).__name__}: {first}")})
     return row
 
 
@@ -402,7 +411,8 @@ def evaluate(specs: Sequence[RunSpec], store: "Store | None" = None, *,
                 try:
                     row = ray.get(ref)
                 except Exception as exc:  # noqa: BLE001 - a lost task is a row
-                    row = lost_row(s, exc, max_retries + 1)
+                    row = lost_row(s, exc, max_retries + 1,
+                                   raised=isinstance(exc, ray.exceptions.RayTaskError))
                 row = {**s.identity(), **row}
                 if store is not None:
                     store.put(row)
