@@ -19,7 +19,10 @@ runs of a process pay imports and first-use caches, a campaign once per worker, 
 ``runs_per_hour``: 3600 x runs / wall time, per way; ``scaling``: two workers' runs per hour over
 twice one worker's (goal >= 0.85 on 2 cores); ``overhead_fraction``: one worker's wall time per
 run over the bare run's, minus 1 (goal <= 0.05); both also as the median of the per-round
-ratios (``*_rounds``); ``verdict``: each goal met or not, from the totals measured here.
+ratios (``*_rounds``); ``engine_overhead_fraction``: the engine's wall time (submit, wait, fetch,
+the store's commit) over the run's own wall time inside its worker, minus 1 (the rest of
+``overhead_fraction`` is the run itself being slower or faster in a worker process);
+``verdict``: each goal met or not, from the totals measured here.
 """
 
 from __future__ import annotations
@@ -144,6 +147,9 @@ def main(argv: list[str] | None = None) -> int:
         "overhead_fraction": round(overhead, 4),
         "scaling_rounds": round(statistics.median(o / t for o, t in zip(one, two)), 3),
         "overhead_rounds": round(statistics.median(o / b - 1.0 for o, b in zip(one, bare)), 4),
+        # the engine alone (submit, wait, fetch, store): its wall time over the run's own in the
+        # worker; the rest of overhead_fraction is the run being slower inside a Ray worker
+        "engine_overhead_fraction": round(sum(one) / sum(inside1) - 1.0, 4),
         "bare_s_per_run": round(sum(bare) / rounds, 3),
         "ray_s_per_run": {"1": round(sum(one) / rounds, 3), "2": round(sum(two) / (2 * rounds), 3)},
         "run_s_inside_worker": {"1": round(sum(inside1) / rounds, 3),
