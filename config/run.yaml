@@ -15,3 +15,9 @@ run:
   move_to_start_s: 2.0         # smooth move from the measured pose to the trajectory start
   stop_ramp_s: 0.5             # smooth ramp to hold at the end or on a stop request
   out_dir: runs
+  # The record streams to run.bin (and the CAN log to can.*.spool) during the run; run.csv and
+  # the CAN log's text format are written at close only for runs no longer than this (longer
+  # runs: `stewart-hil export RUN_DIR`). Formatting costs about 80 s (CSV) + 4 min (ASC) per hour
+  # of run. docs/runtime.md, "The run directory".
+  record:
+    text_max_s: 120.0

@@ -72,10 +72,14 @@ def test_replay_recovers_positions_and_commands_per_cycle(tmp_path):
 
 
 def test_background_writer_flushes_during_the_run(tmp_path):
+    """Committed frames reach the spool file through the writer process while the recorder is
+    open (the control loop commits once per cycle)."""
     rec = Recorder(tmp_path / "run", "log", "vcan0", flush_s=0.02)
     try:
         for i in range(1000):
             rec.record(1000.0 + i * 1e-4, 0x181, struct.pack("<i", i), True)
+        assert rec.frames == 0          # recorded, not committed: nothing written yet
+        rec.commit()
         deadline = time.monotonic() + 5.0
         while rec.frames < 1000 and time.monotonic() < deadline:
             time.sleep(0.01)
@@ -86,8 +90,8 @@ def test_background_writer_flushes_during_the_run(tmp_path):
 
 
 def test_a_spool_left_by_a_killed_run_converts_to_the_same_log(tmp_path):
-    """The background writer spools; the log itself is written at close. A run that never
-    closes (killed) leaves the spool, complete up to the last flush, and it converts."""
+    """The writer process spools; the log itself is written at close. A run that never
+    closes (killed) leaves the spool, complete up to the last commit, and it converts."""
     from stewart_hil.bus.trace import convert_spool, main, read_spool
 
     rec = Recorder(tmp_path / "run", "asc", flush_s=0.02)
@@ -99,6 +103,7 @@ def test_a_spool_left_by_a_killed_run_converts_to_the_same_log(tmp_path):
                                data=b"\x01"))
     rec.record_msg(can.Message(timestamp=1000.2, arbitration_id=0x601, is_remote_frame=True,
                                dlc=8, is_extended_id=False))
+    rec.commit()
     deadline = time.monotonic() + 5.0
     while rec.frames < 502 and time.monotonic() < deadline:
         time.sleep(0.01)

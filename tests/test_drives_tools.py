@@ -281,7 +281,8 @@ def test_dry_run_against_the_emulator(tmp_path):
 
     def rig_hook(rig):
         seen["rig"] = rig
-        with can.Bus(interface="virtual", channel=rig.cfg["can"]["channel"]) as b:
+        c = rig.cfg["can"]
+        with can.Bus(interface=c["interface"], channel=c["channel"]) as b:
             res = tools.configure(rig.cfg, bus=b)
         assert res.readback.differences == []
         seen["y0"] = rig.plant.leg_lengths().copy()

@@ -5,6 +5,7 @@ except where the default plant itself is the subject."""
 
 from __future__ import annotations
 
+import math
 import os
 import signal
 import struct
@@ -245,6 +246,11 @@ def test_lost_sync_faults_every_drive_with_emcy_real_time(cfg, buses) -> None:
             master.cycle({})
         last_sync = master.last_sync_sent
         emcy: dict[int, tuple[int, float]] = {}
+        # a loaded machine can leave more than the timeout between two of the cycles above:
+        # a drive that faulted then has sent its EMCY already (SYNC timeout too, then)
+        for m in master.other:
+            if 0x080 < m.arbitration_id < 0x100:
+                emcy[m.arbitration_id - 0x80] = (struct.unpack_from("<H", m.data)[0], math.inf)
         while len(emcy) < 6:
             m = master.wait_for(lambda m: 0x080 < m.arbitration_id < 0x100, timeout=5.0)
             emcy[m.arbitration_id - 0x80] = (struct.unpack_from("<H", m.data)[0],

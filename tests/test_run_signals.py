@@ -26,11 +26,12 @@ def test_sigterm_mid_run_leaves_a_complete_record_and_disabled_drives(tmp_path):
     p = subprocess.Popen(exe, cwd=tmp_path, env=env, stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True)
     try:
-        # in the loop once the first checkpoint (512 rows) is on disk
+        # in the loop once more than 512 rows are on disk (run.bin streams during the run)
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline and p.poll() is None:
-            b = out / "run.bin"
-            if b.exists() and b.stat().st_size > 0:
+            b, c = out / "run.bin", out / "run.columns.json"
+            if c.exists() and b.exists() and \
+                    b.stat().st_size > 512 * 8 * len(json.loads(c.read_text())):
                 break
             time.sleep(0.05)
         assert p.poll() is None, p.communicate()
@@ -55,6 +56,10 @@ def test_sigterm_mid_run_leaves_a_complete_record_and_disabled_drives(tmp_path):
     assert data["phase"][-1] == 3 and (data["phase"] == 2).sum() > 0
     assert set(rj["safety"]["final_drive_states"].values()) <= OFF
     assert rj["safety"]["drives_disabled"] is True
-    assert not (out / "run.bin").exists()
+    from stewart_hil.runtime.record import read_rows
+
+    cols, rows = read_rows(out)              # the streamed record: the same rows as run.csv
+    assert rows.shape == (len(data), len(cols))
+    assert np.array_equal(rows[:, cols.index("cycle")], data["cycle"])
     assert (out / "can.asc").read_text().rstrip().endswith("End TriggerBlock")
     assert "stop: signal SIGTERM" in stdout

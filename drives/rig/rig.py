@@ -96,7 +96,6 @@ class Rig:
         self.lock = threading.RLock()
         eds = cfg.path("drive.eds")
         self.drives: list[Drive] = []
-        self._msgs: dict[int, can.Message] = {}
         for n in self.node_ids:
             d = Drive(n, cfg, self._send, dictionary=load_dictionary(eds, n), clock=clock,
                       lockstep=lockstep, profile=profile)
@@ -119,19 +118,20 @@ class Rig:
         self._thread: threading.Thread | None = None
         self._send_errors = 0
         self._cpu_total = 0.0
+        #: frames are handled in the sender's thread (set by start())
+        self.synchronous = False
+        #: seconds spent in the bus handler (synchronous mode: drives, plant, the rig's own
+        #: dispatch; all inside the senders' calls) and in the plant's advance alone
+        self.handler_s = 0.0
+        self.plant_s = 0.0
+        self._last_frames = -math.inf
 
     # -- transmit ----------------------------------------------------------------------------
 
     def _send(self, cob_id: int, data: bytes) -> None:
-        # One reusable Message per COB-ID (every python-can backend copies or serialises it in
-        # send()). Its data is left as immutable bytes: the virtual bus deep-copies each frame
-        # per receiver, and a bytes payload copies in half the time of a bytearray.
-        msg = self._msgs.get(cob_id)
-        if msg is None:
-            msg = self._msgs[cob_id] = can.Message(arbitration_id=cob_id, is_extended_id=False,
-                                                   data=data)
-        msg.data = data
-        msg.dlc = len(data)
+        # A new Message per frame (about 1 us): the in-process bus hands the sender's object to
+        # the receiver without copying it, so a sent Message is never changed again.
+        msg = can.Message(arbitration_id=cob_id, is_extended_id=False, data=data)
         try:
             self.bus.send(msg)
         except can.CanError as exc:                    # a full queue must not kill the rig
@@ -199,7 +199,9 @@ class Rig:
         for i, d in enumerate(drives):
             tq[i] = d.torque_nm
         dt = drives[0].period_s
+        t0 = time.perf_counter()
         self.plant.advance(tq, dt)
+        self.plant_s += time.perf_counter() - t0
         self.cycles += 1
         self.sim_time_s += dt
 
@@ -249,10 +251,17 @@ class Rig:
             self.poll()
 
     def start(self) -> "Rig":
+        """Start receiving: in the sender's thread where the bus can (an ``inprocess`` bus,
+        possibly behind a fault injector that passes frames on at once: :attr:`synchronous`),
+        with a thread that only runs the drives' timers while the bus is silent; otherwise with
+        one receive thread. Then boot the drives."""
         if self._thread is not None:
             raise RuntimeError("rig already started")
         self._stop.clear()
-        self._thread = threading.Thread(target=self._run, name="stewart-hil-rig", daemon=True)
+        set_handler = getattr(self.bus, "set_handler", None)
+        self.synchronous = bool(callable(set_handler) and set_handler(self._on_frames))
+        target = self._run_timers if self.synchronous else self._run
+        self._thread = threading.Thread(target=target, name="stewart-hil-rig", daemon=True)
         self._thread.start()
         self.boot()
         return self
@@ -261,6 +270,9 @@ class Rig:
         t = self._thread
         if t is None:
             return
+        if self.synchronous:
+            self.bus.set_handler(None)
+            self.synchronous = False
         self._stop.set()
         t.join(timeout)
         self._thread = None
@@ -317,6 +329,57 @@ class Rig:
         if msg is not None:
             self._handle(msg)
 
+    def _on_frames(self) -> None:
+        """The bus's handler (synchronous mode): every frame queued for the rig, handled in the
+        sender's thread, then the drives' timers that fell due."""
+        t0 = time.perf_counter()
+        with self.lock:
+            recv = self.bus.recv
+            dispatch = self.dispatch
+            n = 0
+            try:
+                while True:
+                    msg = recv(0.0)
+                    if msg is None:
+                        break
+                    n += 1
+                    try:
+                        dispatch(msg)
+                    except Exception:                  # never let one frame kill the rig
+                        self.errors += 1
+                        logger.exception("rig: frame 0x%03X %s failed", msg.arbitration_id,
+                                         bytes(msg.data).hex())
+            except (can.CanError, ValueError, OSError) as exc:
+                if not self._stop.is_set():
+                    self.errors += 1
+                    logger.error("rig: receive failed: %s", exc)
+            now = self._clock()
+            if now >= self._next_poll:
+                self.poll(now)
+            self._last_frames = now
+        self.handler_s += time.perf_counter() - t0
+
+    def _run_timers(self) -> None:
+        """Synchronous mode: frames are handled in the senders' threads (:meth:`_on_frames`, which
+        also runs the timers then); this thread runs them only when no frame came for
+        _STALL_GRACE_S past a deadline (a silent bus: watchdogs, heartbeats)."""
+        clock = self._clock
+        stop = self._stop
+        try:
+            while True:
+                wait = self._next_poll - clock()
+                if wait > 0.0:
+                    wait += _STALL_GRACE_S      # frames that flow run the timers themselves
+                if stop.wait(min(_MAX_BLOCK_S, wait) if wait > 0.0 else 0.0):
+                    return
+                with self.lock:
+                    now = clock()
+                    if now >= self._next_poll + _STALL_GRACE_S or (
+                            now >= self._next_poll and now - self._last_frames > _STALL_GRACE_S):
+                        self.poll(now)
+        finally:
+            self._cpu_total = time.thread_time()
+
     def _run(self) -> None:
         clock = self._clock
         stop = self._stop
@@ -357,6 +420,15 @@ class Rig:
     def inject_fault(self, node_id: int, code: int, detail: int = 0) -> None:
         """Raise fault ``code`` (an EMCY error code) on one node, as the drive would."""
         self.by_node[node_id].inject_fault(code, detail)
+
+    def accounts(self) -> dict[str, float]:
+        """Seconds spent so far, for a run's parts (runtime.loop: ``timing.parts_us``): in
+        synchronous mode ``rig_drives`` (the handler less the plant) and ``plant``, both inside
+        the master's sends."""
+        if not self.synchronous:
+            return {"plant": self.plant_s}
+        return {"rig_drives": self.handler_s - self.plant_s, "plant": self.plant_s,
+                "_inside_master": self.handler_s}
 
     def counters(self) -> dict[str, int]:
         out = {"cycles": self.cycles, "unknown_frames": self.unknown_frames,

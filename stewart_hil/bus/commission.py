@@ -501,9 +501,11 @@ class Commissioner:
 
     def start_all(self) -> None:
         """NMT operational, each node confirmed by its heartbeat."""
+        # every command first, then every confirmation: the nodes' next heartbeats come in
+        # parallel (one heartbeat period in all, not one per node)
+        before = {n: self.nmt(n, cia402.NMT_START) for n in self.layout.node_ids}
         for n in self.layout.node_ids:
-            before = self.nmt(n, cia402.NMT_START)
-            self.confirm_nmt(n, cia402.HB_OPERATIONAL, before)
+            self.confirm_nmt(n, cia402.HB_OPERATIONAL, before[n])
             self.reports[n].steps.append("NMT operational")
 
     def enable_all(self) -> dict[int, int]:

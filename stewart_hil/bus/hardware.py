@@ -293,15 +293,22 @@ class DriveInterface:
         with self._service_mode():
             com.write(node, index, subindex, fmt, value, what or f"0x{index:04X}")
 
-    def close(self) -> list[str]:
-        """Disable, NMT stop, stop the heartbeat and the reader, close the CAN log and (if we
-        opened it) the bus. Idempotent; safe on every exit path. Returns the problems seen."""
+    def close(self, text_log: bool = True) -> list[str]:
+        """Disable, NMT stop, stop the heartbeat and the reader, close the CAN log (in its text
+        format with ``text_log``, else its spool is the log) and (if we opened it) the bus.
+        Idempotent; safe on every exit path. Returns the problems seen."""
         if self._closed:
             return []
         self._closed = True
-        return self._teardown(disable=True)
+        return self._teardown(disable=True, text_log=text_log)
 
-    def _teardown(self, disable: bool) -> list[str]:
+    def commit_log(self) -> None:
+        """Hand the frames recorded since the last call to the CAN log's writer process (the
+        loop calls this once per cycle, after the cycle's critical path)."""
+        if self.recorder is not None:
+            self.recorder.commit()
+
+    def _teardown(self, disable: bool, text_log: bool = True) -> list[str]:
         problems: list[str] = []
         try:
             if self.link is not None and self.link.cyclic:
@@ -319,7 +326,7 @@ class DriveInterface:
                 self.link.close()
             if self.recorder is not None:
                 try:
-                    self.recorder.close()
+                    self.recorder.close(text=text_log)
                 except OSError as exc:
                     problems.append(str(exc))
             if self._bus is not None and self._bus_given is None:
@@ -379,6 +386,8 @@ class DriveInterface:
         self._fresh = 0
         self._all_in.clear()
         link.send(SYNC_COB_ID, b"")
+        if link.synchronous:
+            link.pump(0.0)  # in-process peers answered inside send(): every TPDO is here now
         return self._cycle
 
     def wait_tpdos(self, timeout: float) -> bool:
@@ -483,6 +492,13 @@ class DriveInterface:
         drive by the event RPDO (hot-path safe), whatever latched the fault first."""
         self._latch_fault(reason)
         self._send_controlword(cia402.CW_QUICK_STOP)
+
+    @property
+    def synchronous(self) -> bool:
+        """Cyclic mode on a bus whose peers answer inside ``send()`` (an in-process rig): after
+        ``sync()`` every TPDO that will come for this SYNC is in, and one that is not is missing
+        (no wait can bring it)."""
+        return self.link is not None and self.link.synchronous
 
     @property
     def fresh_tpdos(self) -> int:

@@ -96,16 +96,24 @@ class CanLink:
         self._record = recorder.record if recorder is not None else None
         self.network = _Network(self)
         self.counters = Counters()
-        self._send_lock = threading.Lock()
+        # reentrant: an in-process bus may dispatch an answer inside send() (handler mode)
+        self._send_lock = threading.RLock()
         self._fast: dict[int, FastHandler] = {}
         self._fast_len: dict[int, int] = {}
         self._watch: dict[int, Watcher] = {}
         self._reader: threading.Thread | None = None
+        self._handler_mode = False
         self._reader_stop = threading.Event()
         self._reader_error: BaseException | None = None
         self._hb_thread: threading.Thread | None = None
         self._hb_stop = threading.Event()
+        self._hb_period = 0.0              # 0: no heartbeat produced
+        self._hb_next = 0.0
+        self._hb_cob = 0
+        self._hb_data = b""
         self.cyclic = False
+        #: cyclic mode on an in-process bus whose peers answer inside send() (enter_cyclic)
+        self.synchronous = False
         self._closed = False
 
     # -- registration --------------------------------------------------------------------------
@@ -126,15 +134,19 @@ class CanLink:
         msg = can.Message(arbitration_id=can_id, data=data, is_extended_id=False)
         with self._send_lock:
             ts = time.time()
+            # recorded before the send: an in-process peer may answer inside send() (its answer
+            # is recorded during it), and the log keeps the order of the bus
+            if self._record is not None:
+                self._record(ts, can_id, data, False)
             try:
                 self.bus.send(msg)
             except can.CanError as exc:
                 self.counters.tx_errors += 1
+                if self.recorder is not None:
+                    self.recorder.retract(ts, can_id)
                 logger.debug("send 0x%03X failed: %s", can_id, exc)
                 return False
             self.counters.tx += 1
-            if self._record is not None:
-                self._record(ts, can_id, data, False)
         return True
 
     def send_checked(self, can_id: int, data: bytes, remote: bool = False) -> None:
@@ -143,15 +155,21 @@ class CanLink:
                           is_remote_frame=remote)
         with self._send_lock:
             ts = time.time()
-            self.bus.send(msg)
-            self.counters.tx += 1
-            if self._record is not None:
+            if self._record is not None:          # before the send, as in send()
                 if remote or can_id > 0x7FF:
-                    msg.timestamp = ts
-                    msg.is_rx = False
-                    self.recorder.record_msg(msg)  # type: ignore[union-attr]
+                    rec = can.Message(timestamp=ts, arbitration_id=can_id, data=data,
+                                      is_extended_id=can_id > 0x7FF, is_remote_frame=remote,
+                                      is_rx=False)
+                    self.recorder.record_msg(rec)  # type: ignore[union-attr]
                 else:
                     self._record(ts, can_id, data, False)
+            try:
+                self.bus.send(msg)
+            except BaseException:
+                if self.recorder is not None:
+                    self.recorder.retract(ts, can_id)
+                raise
+            self.counters.tx += 1
 
     # -- receiving -----------------------------------------------------------------------------
 
@@ -196,7 +214,10 @@ class CanLink:
 
     def pump(self, timeout: float) -> int:
         """Cyclic mode: read and dispatch frames until none arrives within ``timeout`` (the first
-        wait; later reads do not block). Returns the number of frames."""
+        wait; later reads do not block). Returns the number of frames. The master's heartbeat,
+        when due, goes out from here (cyclic mode has no heartbeat thread)."""
+        if self._hb_period and time.monotonic() >= self._hb_next:
+            self._beat()
         recv = self.bus.recv
         n = 0
         msg = recv(timeout)
@@ -209,19 +230,47 @@ class CanLink:
     # -- the background reader (service mode) ---------------------------------------------------
 
     def start_reader(self) -> None:
-        if self._reader is not None:
+        """Service mode: frames are read and dispatched as they come. On a bus that can hand
+        frames to a handler in the sender's thread (``inprocess``: ``set_handler``), that
+        handler is the reader (an SDO answer is dispatched before the request's send returns:
+        no thread, no hand-over); on any other bus, a reader thread."""
+        if self._reader is not None or self._handler_mode:
+            return
+        set_handler = getattr(self.bus, "set_handler", None)
+        if callable(set_handler) and set_handler(self._drain):
+            self._handler_mode = True
+            self._drain()                         # whatever arrived before
             return
         self._reader_stop.clear()
         self._reader = threading.Thread(target=self._read_loop, name="can-reader", daemon=True)
         self._reader.start()
 
     def stop_reader(self) -> None:
+        if self._handler_mode:
+            self.bus.set_handler(None)
+            self._handler_mode = False
+            return
         t = self._reader
         if t is None:
             return
         self._reader_stop.set()
         t.join()
         self._reader = None
+
+    def _drain(self) -> None:
+        """The bus's handler in service mode: dispatch every frame queued."""
+        recv = self.bus.recv
+        while True:
+            try:
+                msg = recv(0.0)
+            except (can.CanError, OSError, ValueError) as exc:
+                if not self._closed:
+                    self._reader_error = exc
+                    logger.error("CAN receive failed: %s", exc)
+                return
+            if msg is None:
+                return
+            self.dispatch(msg)
 
     def _read_loop(self) -> None:
         recv = self.bus.recv
@@ -239,50 +288,75 @@ class CanLink:
                 self.dispatch(msg)
 
     def enter_cyclic(self) -> None:
-        """Hand the bus to the control thread: stop the reader thread, read inline from now on."""
+        """Hand the bus to the control thread: stop the reader thread and the heartbeat thread;
+        from now on the control thread reads inline and sends the heartbeat (:meth:`pump`), so
+        it is the only thread of the link that runs. ``synchronous`` is read from the bus now:
+        True when every frame an in-process peer answers with is queued when ``send()``
+        returns (:mod:`stewart_hil.transport.inproc`)."""
         self.stop_reader()
+        self._stop_hb_thread()
+        self.synchronous = bool(getattr(self.bus, "synchronous", False))
         self.cyclic = True
 
     def leave_cyclic(self) -> None:
-        """Back to service mode: frames waiting in the bus are read by the reader thread."""
+        """Back to service mode: frames waiting in the bus are read by the reader thread, the
+        heartbeat by its thread."""
         self.cyclic = False
+        self.synchronous = False
         if not self._closed:
             self.start_reader()
+            if self._hb_period:
+                self._start_hb_thread()
 
     # -- the master's heartbeat producer -------------------------------------------------------
 
     def start_heartbeat(self, node_id: int, period_s: float,
                         state: int = cia402.HB_OPERATIONAL) -> None:
-        """Produce the master's heartbeat (0x700 + node_id) every ``period_s`` on a thread."""
-        if self._hb_thread is not None or period_s <= 0:
+        """Produce the master's heartbeat (0x700 + node_id) every ``period_s``: on a thread in
+        service mode, from :meth:`pump` in cyclic mode."""
+        if self._hb_period or period_s <= 0:
+            return
+        self._hb_cob = cia402.COB_HEARTBEAT + node_id
+        self._hb_data = bytes([state])
+        self._hb_period = float(period_s)
+        self._hb_next = time.monotonic()
+        if not self.cyclic:
+            self._start_hb_thread()
+
+    def _beat(self) -> None:
+        """Send one heartbeat now; the next one a period later. When this one is late (the
+        process starved) the next is a period after it, never a catch-up burst."""
+        self.send(self._hb_cob, self._hb_data)
+        now = time.monotonic()
+        nxt = self._hb_next + self._hb_period
+        self._hb_next = nxt if nxt > now else now + self._hb_period
+
+    def _start_hb_thread(self) -> None:
+        if self._hb_thread is not None:
             return
         self._hb_stop.clear()
-        cob = cia402.COB_HEARTBEAT + node_id
-        data = bytes([state])
 
         def run() -> None:
-            nxt = time.monotonic()
             while True:
-                self.send(cob, data)
-                nxt += period_s
-                now = time.monotonic()
-                if now > nxt:
-                    # this one went out late (the process starved): the next a period after it,
-                    # never a burst of back-to-back heartbeats to catch up
-                    nxt = now + period_s
-                if self._hb_stop.wait(max(0.0, nxt - now)):
+                if time.monotonic() >= self._hb_next:
+                    self._beat()
+                if self._hb_stop.wait(max(0.0, self._hb_next - time.monotonic())):
                     return
 
         self._hb_thread = threading.Thread(target=run, name="can-master-heartbeat", daemon=True)
         self._hb_thread.start()
 
-    def stop_heartbeat(self) -> None:
+    def _stop_hb_thread(self) -> None:
         t = self._hb_thread
         if t is None:
             return
         self._hb_stop.set()
         t.join()
         self._hb_thread = None
+
+    def stop_heartbeat(self) -> None:
+        self._stop_hb_thread()
+        self._hb_period = 0.0
 
     def close(self) -> None:
         """Stop the threads (the bus itself belongs to whoever opened it)."""

@@ -1,21 +1,21 @@
 """Recording every CAN frame of a run in a standard python-can log format, and replaying it.
 
 The recorder sits on the master's single send path and its single receive dispatch. In the hot
-path it only appends a tuple ``(timestamp, can_id, data, is_rx)`` to a deque (about 0.2 us).
+path it only appends a tuple ``(timestamp, can_id, data, is_rx)`` to a deque (about 0.2 us);
+:meth:`Recorder.commit` (the control loop calls it once per cycle, after the cycle's critical
+path; service-mode traffic commits itself every few hundred frames) packs them into fixed 22-byte
+records (:data:`SPOOL`) in a shared-memory ring that a writer process appends to ``<log>.spool``
+(:class:`stewart_hil.spool.Spool`): no thread of the master formats or writes the log, and the
+log does not grow in memory.
 
-With ``flush_s > 0`` (runs) a background thread spools the frames every ``flush_s`` to
-``<log>.spool``, a flat binary file of fixed 22-byte records (:data:`SPOOL`), in batches of
-:data:`_BATCH` frames between GIL yields: about 1 us of Python per frame, so the control thread
-never waits long for the GIL (formatting an ASC line costs 7.5 us per frame and, done during the
-run, held the GIL in bursts that made real-time cycles late). :meth:`Recorder.close` spools the
-rest and converts the spool into the python-can writer's format (``can.ASCWriter`` for ``.asc``,
-``can.CanutilsLogWriter`` for candump ``.log``, ``can.BLFWriter`` for ``.blf``, chosen by
-``can.log_format``), then removes the spool. A process killed before its close leaves the spool,
-complete up to the last flush: ``python -m stewart_hil.bus.trace SPOOL [asc|log|blf]`` converts it.
-
-With ``flush_s = 0`` (lockstep benchmarks, tests) the frames stay in memory and are written at
-close. :meth:`Recorder.close` is idempotent, runs from ``DriveInterface.close`` on every exit
-path, and is also registered with :mod:`atexit` as a backstop.
+:meth:`Recorder.close` (idempotent; from ``DriveInterface.close`` on every exit path, and
+:mod:`atexit` as a backstop) finishes the spool and, with ``text`` (short runs: the caller
+decides, ``run.record.text_max_s``), converts it into the python-can writer's format
+(``can.ASCWriter`` for ``.asc``, ``can.CanutilsLogWriter`` for candump ``.log``,
+``can.BLFWriter`` for ``.blf``, chosen by ``can.log_format``; about 7.5 us a frame for ASC) and
+removes it; otherwise the spool is the run's CAN log and ``python -m stewart_hil.bus.trace SPOOL
+[asc|log|blf]`` (or ``stewart-hil export``) converts it on request. A killed process leaves the
+spool complete up to its last commit.
 
 :func:`replay` reads such a log back (``can.LogReader``, so any log a CAN tool wrote works too) and
 recovers per cycle (one row per SYNC) the leg lengths from the position TPDOs and the commanded
@@ -30,7 +30,6 @@ import logging
 import struct
 import sys
 import threading
-import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Iterator
@@ -49,7 +48,6 @@ if TYPE_CHECKING:
 logger = logging.getLogger(__name__)
 
 SUFFIX = {"asc": ".asc", "log": ".log", "blf": ".blf"}
-_BATCH = 64  # frames spooled between two GIL yields of the writer thread (about 60 us)
 #: one spooled frame: timestamp (s), arbitration id, dlc, flags (SPOOL_*), 8 data bytes
 SPOOL = struct.Struct("<dIBB8s")
 SPOOL_RX, SPOOL_EXTENDED, SPOOL_REMOTE, SPOOL_ERROR = 1, 2, 4, 8
@@ -63,23 +61,12 @@ def log_path_for(path: str | Path, fmt: str) -> Path:
     return p if p.suffix == suffix else p.with_name(p.name + suffix)
 
 
-def _pack(item: "tuple[float, int, bytes, bool] | can.Message") -> bytes:
-    if isinstance(item, can.Message):
-        flags = ((SPOOL_RX if item.is_rx else 0) | (SPOOL_EXTENDED if item.is_extended_id else 0)
-                 | (SPOOL_REMOTE if item.is_remote_frame else 0)
-                 | (SPOOL_ERROR if item.is_error_frame else 0))
-        return SPOOL.pack(item.timestamp, item.arbitration_id, item.dlc, flags,
-                          bytes(item.data))
-    ts, can_id, data, is_rx = item
-    return SPOOL.pack(ts, can_id, len(data), SPOOL_RX if is_rx else 0, data)
-
-
-def _message(item: "tuple[float, int, bytes, bool] | can.Message") -> can.Message:
-    if isinstance(item, can.Message):
-        return item
-    ts, can_id, data, is_rx = item
-    return can.Message(timestamp=ts, arbitration_id=can_id, data=data, is_extended_id=False,
-                       is_rx=is_rx)
+def _pack_args(msg: can.Message) -> tuple[float, int, int, int, bytes]:
+    """The :data:`SPOOL` fields of a frame recorded as a Message."""
+    flags = ((SPOOL_RX if msg.is_rx else 0) | (SPOOL_EXTENDED if msg.is_extended_id else 0)
+             | (SPOOL_REMOTE if msg.is_remote_frame else 0)
+             | (SPOOL_ERROR if msg.is_error_frame else 0))
+    return msg.timestamp, msg.arbitration_id, msg.dlc, flags, bytes(msg.data)
 
 
 def read_spool(path: str | Path) -> Iterator[can.Message]:
@@ -131,113 +118,121 @@ def _open_writer(path: Path, fmt: str, channel: str) -> Any:
 
 
 class Recorder:
-    """Appends frames in the hot path; spools them on a background thread (converted at close)
-    or keeps them for close."""
+    """Appends frames in the hot path; :meth:`commit` puts them into the spool's ring, a writer
+    process writes them to ``<log>.spool``; at close the spool becomes the log (``text``)."""
+
+    #: service-mode traffic (nobody calls commit) is committed every this many frames
+    AUTO_COMMIT = 1024
 
     def __init__(self, path: str | Path, fmt: str = "asc", channel: str = "can0",
-                 flush_s: float = 0.5) -> None:
+                 flush_s: float = 0.5, ring_frames: int = 1 << 19) -> None:
         if fmt not in SUFFIX:
             raise ValueError(f"unknown log format {fmt!r} (asc, log, blf)")
+        from stewart_hil.spool import Spool
+
         self.path = log_path_for(path, fmt)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._writer = _open_writer(self.path, fmt, channel)
+        self.fmt = fmt
+        self.channel = channel
         self._queue: collections.deque[tuple[float, int, bytes, bool] | can.Message] = \
             collections.deque()
         #: hot path: ``record(timestamp, can_id, data, is_rx)``
         self.record = self._append
-        #: frames written (spooled or, without a spool, written to the log)
-        self.frames = 0
-        self._lock = threading.Lock()  # one drainer at a time
+        self.spool_path: Path = self.path.with_name(self.path.name + SPOOL_SUFFIX)
+        self._spool = Spool(self.spool_path, SPOOL.size, ring_frames,
+                            poll_s=flush_s if flush_s > 0 else 0.05, name="can")
+        self._lock = threading.Lock()  # one committer at a time (service-mode threads)
         self._closed = False
         self._error: BaseException | None = None
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
-        self.spool_path: Path | None = None
-        self._spool: Any = None
-        if flush_s > 0:
-            self.spool_path = self.path.with_name(self.path.name + SPOOL_SUFFIX)
-            self._spool = open(self.spool_path, "wb")
-            self._thread = threading.Thread(target=self._run, args=(flush_s,),
-                                            name="can-log-writer", daemon=True)
-            self._thread.start()
         atexit.register(self.close)
 
+    @property
+    def frames(self) -> int:
+        """Frames written to the spool file so far."""
+        return self._spool.written
+
     def _append(self, timestamp: float, can_id: int, data: bytes, is_rx: bool) -> None:
-        self._queue.append((timestamp, can_id, data, is_rx))
+        q = self._queue
+        q.append((timestamp, can_id, data, is_rx))
+        if len(q) >= self.AUTO_COMMIT:
+            self.commit()
+
+    def retract(self, timestamp: float, can_id: int) -> None:
+        """Take back a transmitted frame recorded just before a send that failed (cold path;
+        best effort: a frame already committed stays in the log)."""
+        with self._lock:
+            q = self._queue
+            for k in range(len(q) - 1, max(-1, len(q) - 64), -1):
+                item = q[k]
+                if type(item) is tuple:
+                    if item[0] == timestamp and item[1] == can_id and not item[3]:
+                        del q[k]
+                        return
+                elif item.timestamp == timestamp and item.arbitration_id == can_id:
+                    del q[k]
+                    return
 
     def record_msg(self, msg: can.Message) -> None:
         """Record a frame as it is (remote, extended-id frames; not the hot path)."""
         self._queue.append(msg)
 
-    def _run(self, flush_s: float) -> None:
-        while not self._stop.wait(flush_s):
-            self._drain(yield_gil=True)
-
-    def _drain(self, yield_gil: bool) -> None:
+    def commit(self) -> None:
+        """Pack the frames recorded so far into the ring (about 0.6 us a frame) and publish
+        them to the writer process."""
         q = self._queue
+        if not q or self._closed:
+            return
         with self._lock:
-            if self._error is not None:
-                q.clear()
-                return
-            spool = self._spool
-            n = 0
+            sp = self._spool
+            buf, pack_into, pack = sp.buf, SPOOL.pack_into, _pack_args
+            reserve, offset = sp.reserve, sp.offset
             try:
-                if spool is not None:
-                    pack = _pack
-                    while q:
-                        batch = []
-                        while q and len(batch) < _BATCH:
-                            batch.append(pack(q.popleft()))
-                        spool.write(b"".join(batch))
-                        n += len(batch)
-                        if yield_gil:
-                            time.sleep(0)
-                    spool.flush()
-                else:
-                    write = self._writer.on_message_received
-                    while q:
-                        write(_message(q.popleft()))
-                        n += 1
-            except Exception as exc:  # disk full, ...: keep the run going, report at close
-                self._error = exc
-                logger.error("CAN log %s: writing failed: %s", self.path, exc)
-            self.frames += n
+                while q:
+                    item = q.popleft()
+                    if type(item) is tuple:
+                        ts, cid, data, rx = item
+                        pack_into(buf, offset(reserve()), ts, cid, len(data),
+                                  SPOOL_RX if rx else 0, data)
+                    else:
+                        pack_into(buf, offset(reserve()), *pack(item))
+            except (struct.error, TypeError, ValueError) as exc:   # a frame that cannot be
+                self._error = self._error or exc                    # packed: report at close
+                logger.error("CAN log %s: %s", self.path, exc)
+            sp.publish()
 
     def flush(self) -> None:
-        """Write everything recorded so far (blocking)."""
-        if not self._closed:
-            self._drain(yield_gil=False)
+        """Commit and wait until the writer has written everything so far (blocking)."""
+        import time
 
-    def close(self) -> None:
-        """Write the rest, convert the spool into the log, close the file. Idempotent. Raises
-        the writer's error, if any (the spool is then kept)."""
+        self.commit()
+        target = self._spool.count
+        while self._spool.written < target and not self._closed:
+            time.sleep(0.005)
+
+    def close(self, text: bool = True) -> None:
+        """Write the rest; with ``text`` convert the spool into the log and remove it (else the
+        spool is the log). Idempotent. Raises the writer's error, if any (the spool is kept)."""
         if self._closed:
             return
+        self.commit()
         self._closed = True
         atexit.unregister(self.close)
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join()
-        self._drain(yield_gil=False)
-        if self._spool is not None:
-            try:
-                self._spool.close()
-                if self._error is None:
-                    write = self._writer.on_message_received
-                    for msg in read_spool(self.spool_path):  # type: ignore[arg-type]
-                        write(msg)
-            except Exception as exc:
-                self._error = self._error or exc
         try:
-            self._writer.stop()
-        except Exception as exc:
+            self._spool.close()
+        except OSError as exc:
             self._error = self._error or exc
+        if self._error is None and text:
+            try:
+                convert_spool(self.spool_path, self.fmt, self.channel, out=self.path)
+            except Exception as exc:
+                self._error = exc
+            else:
+                self.spool_path.unlink(missing_ok=True)
+        if not text and self._error is None:
+            self.path = self.spool_path
         if self._error is not None:
-            keep = f" (frames kept in {self.spool_path})" if self.spool_path is not None and \
-                self.spool_path.exists() else ""
-            raise OSError(f"CAN log {self.path}: {self._error}{keep}") from self._error
-        if self.spool_path is not None:
-            self.spool_path.unlink(missing_ok=True)
+            raise OSError(f"CAN log {self.path}: {self._error} (frames kept in "
+                          f"{self.spool_path})") from self._error
 
     def __enter__(self) -> "Recorder":
         return self

@@ -109,6 +109,7 @@ RULES: dict[str, Rule] = {
     "run.realtime.switch_interval_s": Rule(ge=1e-6, le=0.1),
     "run.realtime.cpu_affinity": Rule(any_length=True),
     "run.realtime.cpu_affinity.*": Rule(ge=0, le=4096),
+    "run.record.text_max_s": Rule(ge=0.0, le=1e7),
     "run.*_s": Rule(ge=0.0, le=3600.0),
     # identify (friction identification protocol, config/identify.yaml)
     "identify.node_index": Rule(ge=0, le=126),

@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from stewart_hil.identify.weights import WeightChanger
+from stewart_hil.transport import in_process as in_process_interface
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -78,6 +79,7 @@ def _progress(console: Any) -> Any:
 
 def cmd_identify_friction(args: argparse.Namespace) -> int:
     from rich.console import Console
+
     from stewart_hil.cli import load
     from stewart_hil.identify import report
     from stewart_hil.identify.protocol import describe, load_plan
@@ -98,7 +100,7 @@ def cmd_identify_friction(args: argparse.Namespace) -> int:
                           f"window {s.measure_s:.2f} s")
         return 0
     out = Path(args.out) if getattr(args, "out", None) else None
-    in_process = cfg["can"]["interface"] == "virtual"
+    in_process = in_process_interface(cfg["can"]["interface"])
     if getattr(args, "cylinders", None):
         return _identify_cylinders(args, cfg, out, in_process, console)
     if getattr(args, "analyse", None):

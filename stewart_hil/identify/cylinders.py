@@ -35,6 +35,7 @@ import yaml
 
 from stewart_hil.config.loader import Config
 from stewart_hil.errors import ConfigError
+from stewart_hil.transport import in_process as in_process_interface
 
 LAW_KEYS = ("coulomb_offset_n", "coulomb_load_slope", "viscous_ns_per_m")
 BOUND_KEYS = ("coulomb_slope_lo", "coulomb_slope_hi", "viscous_lo_ns_per_m", "viscous_hi_ns_per_m")
@@ -173,7 +174,7 @@ def identify_cylinders(cfg: Config, indices: Sequence[int], out_dir: str | Path,
     if not indices:
         raise ConfigError("--cylinders", "", "no cylinder to identify")
     if in_process is None:
-        in_process = cfg["can"]["interface"] == "virtual"
+        in_process = in_process_interface(cfg["can"]["interface"])
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     for i in indices:                               # ProtocolRefused before anything moves

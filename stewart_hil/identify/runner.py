@@ -21,7 +21,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Callable, Protocol as TypingProtocol
+from typing import Callable
+from typing import Protocol as TypingProtocol
 
 from stewart_hil.errors import StewartError
 from stewart_hil.identify.analysis import (

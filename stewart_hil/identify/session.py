@@ -18,6 +18,7 @@ from stewart_hil.identify.analysis import FitResult, Point, Recording, extract_p
 from stewart_hil.identify.protocol import Plan, describe, load_plan
 from stewart_hil.identify.runner import Runner, StrokeHook
 from stewart_hil.identify.weights import InteractiveWeightChanger, RigWeightChanger, WeightChanger
+from stewart_hil.transport import in_process as in_process_interface
 
 _channels = itertools.count()
 
@@ -100,7 +101,7 @@ def identify(cfg: Config, out_dir: str | Path | None = None, *, in_process: bool
     out = Path(out_dir) if out_dir is not None else default_out_dir(cfg)
     out.mkdir(parents=True, exist_ok=True)
     if in_process is None:
-        in_process = cfg["can"]["interface"] == "virtual"
+        in_process = in_process_interface(cfg["can"]["interface"])
     if lockstep is None:
         lockstep = in_process
     echo = echo or (lambda line: None)
@@ -118,12 +119,12 @@ def identify(cfg: Config, out_dir: str | Path | None = None, *, in_process: bool
         from drives.rig import Rig
 
         channel = f"stewart-hil-identify-{os.getpid()}-{next(_channels)}"
-        run_cfg = _with(cfg, {"can.interface": "virtual", "can.channel": channel})
+        run_cfg = _with(cfg, {"can.interface": "inprocess", "can.channel": channel})
         pcfg = protocol_config(run_cfg)
         # the rig boots with the first weight on (it holds by friction before the drive is on)
         pcfg.data["rig"]["single"]["weight_kg"] = p.weights_kg[0]
-        rig_bus = can.Bus(interface="virtual", channel=channel)
-        bus = can.Bus(interface="virtual", channel=channel)
+        rig_bus = can.Bus(interface="inprocess", channel=channel)
+        bus = can.Bus(interface="inprocess", channel=channel)
         rig = Rig(pcfg, rig_bus, single_cylinder=True, lockstep=True)
         truth = rig_truth(cfg)
     pacer = None

@@ -249,6 +249,8 @@ class FaultyBus(BusABC):
         self._ttrig.sort(key=lambda x: x[:2])
         self._ci = self._ti = 0
         self._has_timed = bool(self._ttrig) or any(f.timed for f in self._busoffs)
+        self._sync_safe = not any(f.timed or (f.kind == "delay" and f.spec.ms is not None)
+                                  for f in faults)
         self._log_file: IO[str] | None = None
         if plan.log_jsonl:
             self._log_file = open(plan.log_jsonl, "a", buffering=1, encoding="utf-8")
@@ -276,6 +278,24 @@ class FaultyBus(BusABC):
         with self._lock:
             return (len(self._ready) + len(self._rx_heap) + len(self._tx_heap)
                     + len(self._sync_held[TX]) + len(self._sync_held[RX]))
+
+    # -- the in-process transport's synchronous delivery (stewart_hil.transport.inproc) --------
+
+    @property
+    def synchronous(self) -> bool:
+        """The inner bus's ``synchronous`` (its peers answer inside ``send()``), unless a fault
+        of this plan acts on wall time (``ms`` delays, ``t=`` windows): then an answer may come
+        later, and a lockstep master must wait for it as on any other bus."""
+        return self._sync_safe and bool(getattr(self._inner, "synchronous", False))
+
+    def set_handler(self, handler: Callable[[], None] | None) -> bool:
+        """Install ``handler`` on the inner in-process bus (frames are handled in the sender's
+        thread, read through this wrapper), unless a fault of this plan acts on wall time: then
+        False, and the caller reads with its own thread."""
+        fn = getattr(self._inner, "set_handler", None)
+        if not callable(fn) or (handler is not None and not self._sync_safe):
+            return False
+        return bool(fn(handler))
 
     @property
     def bus_off(self) -> bool:

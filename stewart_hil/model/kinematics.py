@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -174,11 +175,14 @@ def forward_kinematics(model: Model, lengths: F64, q0: F64 | None = None, *, tol
         return FKResult(q, False, FK_BAD_INPUT, 0, float("inf"))
     res = float("inf")
     for it in range(1, max_iter + 1):
-        cur, J, _ = ik_jacobian_single(model, q)
+        # the residual first, the Jacobian only when a step is needed (a warm start usually
+        # converges after one step: one Jacobian, two length evaluations)
+        cur, legs, rt, R = _ik_single(model, q)
         r = cur - lengths
         res = float(np.max(np.abs(r)))
         if res < tol:
             return FKResult(q, True, FK_OK, it - 1, res)
+        J = _jacobian_single(q, cur, legs, rt)
         try:
             dq = np.linalg.solve(J, r)
         except np.linalg.LinAlgError:
@@ -191,7 +195,7 @@ def forward_kinematics(model: Model, lengths: F64, q0: F64 | None = None, *, tol
         q = q - dq
         if np.max(np.abs(q)) > workspace:
             return FKResult(q, False, FK_DIVERGED, it, res)
-    res = float(np.max(np.abs(ik_jacobian_single(model, q)[0] - lengths)))
+    res = float(np.max(np.abs(_ik_single(model, q)[0] - lengths)))
     if res < tol:
         return FKResult(q, True, FK_OK, max_iter, res)
     return FKResult(q, False, FK_NOT_CONVERGED, max_iter, res)
@@ -201,17 +205,25 @@ def forward_kinematics(model: Model, lengths: F64, q0: F64 | None = None, *, tol
 # Single-pose fast path (the control cycle evaluates one pose: avoid batched einsum overhead).
 
 
-def _rot_T_single(a: F64) -> tuple[F64, F64]:
-    import math
-
+def _rotation_single(a: F64) -> F64:
+    """R = Rx Ry Rz of one pose's angles (3,)."""
     cx, sx = math.cos(a[0]), math.sin(a[0])
     cy, sy = math.cos(a[1]), math.sin(a[1])
     cz, sz = math.cos(a[2]), math.sin(a[2])
-    R = np.array([[cy * cz, -cy * sz, sy],
-                  [sx * sy * cz + cx * sz, -sx * sy * sz + cx * cz, -sx * cy],
-                  [-cx * sy * cz + sx * sz, cx * sy * sz + sx * cz, cx * cy]])
-    T = np.array([[1.0, 0.0, sy], [0.0, cx, -sx * cy], [0.0, sx, cx * cy]])
-    return R, T
+    return np.array([[cy * cz, -cy * sz, sy],
+                     [sx * sy * cz + cx * sz, -sx * sy * sz + cx * cz, -sx * cy],
+                     [-cx * sy * cz + sx * sz, cx * sy * sz + sx * cz, cx * cy]])
+
+
+def _rate_matrix_single(a: F64) -> F64:
+    """T(q) of one pose's angles (3,): omega = T [roll_dot, pitch_dot, yaw_dot]."""
+    cx, sx = math.cos(a[0]), math.sin(a[0])
+    cy, sy = math.cos(a[1]), math.sin(a[1])
+    return np.array([[1.0, 0.0, sy], [0.0, cx, -sx * cy], [0.0, sx, cx * cy]])
+
+
+def _rot_T_single(a: F64) -> tuple[F64, F64]:
+    return _rotation_single(a), _rate_matrix_single(a)
 
 
 def _cross_rows(a: F64, b: F64) -> F64:
@@ -222,14 +234,25 @@ def _cross_rows(a: F64, b: F64) -> F64:
     return out
 
 
-def ik_jacobian_single(model: Model, q: F64) -> tuple[F64, F64, F64]:
-    """(lengths (6,), J (6, 6), top joints R t_i (6, 3)) for one pose, the cycle's fast path."""
-    R, T = _rot_T_single(q[3:])
+def _ik_single(model: Model, q: F64) -> tuple[F64, F64, F64, F64]:
+    """(lengths (6,), leg vectors (6, 3), top joints R t_i (6, 3), R) of one pose."""
+    R = _rotation_single(q[3:])
     rt = model.top @ R.T
     legs = rt + (q[:3] - model.base)
     lengths = np.sqrt(np.sum(legs * legs, axis=1))
+    return lengths, legs, rt, R
+
+
+def _jacobian_single(q: F64, lengths: F64, legs: F64, rt: F64) -> F64:
+    """J (6, 6) of one pose from its inverse kinematics (:func:`_ik_single`)."""
     n = legs / lengths[:, None]
     J = np.empty((6, 6))
     J[:, :3] = n
-    J[:, 3:] = _cross_rows(rt, n) @ T
-    return lengths, J, rt
+    J[:, 3:] = _cross_rows(rt, n) @ _rate_matrix_single(q[3:])
+    return J
+
+
+def ik_jacobian_single(model: Model, q: F64) -> tuple[F64, F64, F64]:
+    """(lengths (6,), J (6, 6), top joints R t_i (6, 3)) for one pose, the cycle's fast path."""
+    lengths, legs, rt, _ = _ik_single(model, q)
+    return lengths, _jacobian_single(q, lengths, legs, rt), rt

@@ -1,43 +1,45 @@
 """The controller process: commission, move to start, run the motion, stop; one record.
 
-One cycle (read -> update -> write, time sampled once per tick)::
+:func:`run` is the lifecycle (in the manner of the ros2_control controller manager): everything
+that can refuse does so before anything moves (exit status 2), then :class:`CycleLoop` runs, then
+one stop path and one record, whatever ended the loop. The loop is a small state machine of
+:class:`Phase` states with one cycle::
 
     [real time: wait for the absolute deadline]   SYNC
-    wait for the TPDOs (lockstep: all of them, or until they stop coming; real time: until a
-                        fraction of the period)
+    [real time: the last cycle's FK, checks and record row, while the TPDOs are on their way]
+    wait for this SYNC's TPDOs (the pacing decides how: runtime.pacing)
     m = hw.read()                 leg lengths (m), statuswords, ages, events
     u = controller.update(k, y)   leg forces (N); the law sees no CAN, no clock, no files
     hw.write(u)                   per-mille torque RPDOs (applied by the drives on the next SYNC)
-    FK of the measured legs (warm-started), safety checks, one record row
+    [lockstep: FK of the measured legs (warm-started), safety checks, one record row]
 
-In real time the last step of cycle k runs in cycle k + 1, right after its SYNC, while the
-TPDOs are on their way (time the loop would only wait): the critical path of a cycle is SYNC ->
-TPDOs -> read -> law -> RPDOs. A fault those checks find gives zero force in cycle k + 1 and the
-safe stop (quick stop) at the top of cycle k + 2, one cycle later than in lockstep, where the
-order is as above.
+The difference between real time and lockstep lives in one place, the pacing object
+(:class:`~stewart_hil.runtime.pacing.RealtimePacing`, :class:`~stewart_hil.runtime.pacing.
+LockstepPacing`). In real time the last step of cycle k runs in cycle k + 1, right after its
+SYNC, while the TPDOs are on their way (time the loop would only wait): the critical path of a
+cycle is SYNC -> TPDOs -> read -> law -> RPDOs. A fault those checks find gives zero force in
+cycle k + 1 and the safe stop (quick stop) at the top of cycle k + 2, one cycle later than in
+lockstep.
 
-Start (everything that can refuse does so before anything moves; exit status 2): the trajectory
-and its workspace, the CAN interface, commissioning (nodes, identity, PDO maps, bus budget), a few
-SYNC cycles with the drives disabled (every TPDO must answer; the legs within their soft limits),
-FK to the current pose, the move to the start planned and checked, the PDO maps read back. Then
-the drives are enabled and the loop runs.
+Phases (the ``phase`` column of run.csv): ENABLE (the drives walk the CiA 402 machine inside the
+loop, SYNC never pauses, zero torque) -> START (the move from the measured pose to the motion's
+start) -> MOTION -> STOP (a smooth ramp to hold, on the end of the motion, ``--cycles``,
+Ctrl-C/SIGTERM) -> HOLD -> done; from any of them SAFE_STOP (any fault
+:class:`~stewart_hil.runtime.safety.SafetyMonitor` reports, or an error in the loop: quick stop of
+every drive at once, SYNC cycles go on with zero torque until every drive that still answers
+shows its torque off, at most ``drive.quick_stop_max_s``). Before the loop, a few SYNC cycles
+with the drives disabled (every TPDO must answer; the legs within their soft limits), FK to the
+current pose, the move to the start planned and checked, the PDO maps read back.
 
-Every exit path goes through one stop:
-
-- a normal stop (end of motion, ``--cycles``, Ctrl-C/SIGTERM): a smooth ramp to hold, a short
-  hold, 402 disable, NMT stop;
-- a safe stop (any fault :class:`~stewart_hil.runtime.safety.SafetyMonitor` reports, or an error
-  in the loop): quick stop of every drive at once (the drives brake on their own), SYNC cycles go
-  on with zero torque until every drive that still answers shows its torque off (at most
-  ``drive.quick_stop_max_s``), then 402 disable and NMT stop; exit status 1.
-
-Then the record (run.csv with every cycle, run.json with the reason, plots) and the CAN log are
-written and closed. Exit status: 0 normal, 1 safe stop, 2 refused (raised; the CLI prints one
-line), 128 + n when signal n stopped the run. docs/safety.md lists every reaction.
+Then 402 disable and NMT stop, the record (run.bin streamed during the run, run.json with the
+reason, run.csv and plots for short runs) and the CAN log are closed. Exit status: 0 normal, 1
+safe stop, 2 refused (raised; the CLI prints one line), 128 + n when signal n stopped the run.
+docs/safety.md lists every reaction, docs/runtime.md the timing.
 """
 
 from __future__ import annotations
 
+import enum
 import json
 import math
 import signal
@@ -51,9 +53,14 @@ import numpy as np
 
 from stewart_hil import cia402
 from stewart_hil.errors import CommsError, StewartError
-from stewart_hil.runtime.pacing import Pacer, RealtimeReport, apply_realtime, release_realtime
-from stewart_hil.runtime.record import (RunRecord, leg_tracking_errors, percentiles,
-                                        tracking_errors)
+from stewart_hil.runtime.pacing import (
+    LockstepPacing,
+    RealtimePacing,
+    RealtimeReport,
+    apply_realtime,
+    release_realtime,
+)
+from stewart_hil.runtime.record import Distribution, LegErrors, PoseErrors, RunRecord
 from stewart_hil.runtime.safety import (
     FLAG_BAD_FRAME,
     FLAG_TX_ERROR,
@@ -73,7 +80,19 @@ if TYPE_CHECKING:
 
     from stewart_hil.config.loader import Config
 
-PHASES = {"start": 0, "motion": 1, "stop": 2, "hold": 3, "safe_stop": 4, "enable": 5}
+
+class Phase(enum.IntEnum):
+    """The loop's states; the values are the ``phase`` column of run.csv."""
+
+    START = 0        # the move to the start (the motion's first rows follow)
+    MOTION = 1
+    STOP = 2         # the smooth ramp to hold
+    HOLD = 3
+    SAFE_STOP = 4
+    ENABLE = 5
+
+
+PHASES = {p.name.lower(): int(p) for p in Phase}
 N_LEGS = 6
 
 
@@ -86,6 +105,8 @@ def record_columns() -> list[str]:
     # appended by the safety work: the SYNC count (the fault injectors' cycle), flags
     # (runtime.safety.FLAG_*), and the age of each leg's TPDO in cycles
     cols += ["sync", "flags"] + [f"age{i}" for i in range(N_LEGS)]
+    # each drive's statusword as the master saw it in that cycle
+    cols += [f"sw{i}" for i in range(N_LEGS)]
     return cols
 
 
@@ -98,11 +119,12 @@ def _span(prefix: str) -> slice:
 
 
 _Q_D, _Q, _Y_D, _Y, _U = _span("q_d"), _span("q"), _span("y_d"), _span("y"), _span("u")
-_FC, _FV, _FL, _AGE = _span("fc_hat"), _span("fv_hat"), _span("fl_hat"), _span("age")
-(_FK_OK, _FK_ITER, _MAX_AGE, _STATUS, _LATE, _COMPUTE, _TPDO_LAT, _RPDO_SEND, _CYCLE_S, _WINDOW,
- _SYNC, _FLAGS) = (_COLS[c] for c in (
-     "fk_ok", "fk_iter", "max_age", "status", "lateness_s", "compute_s", "tpdo_latency_s",
-     "rpdo_send_s", "cycle_s", "window", "sync", "flags"))
+_FC, _FV, _FL, _AGE, _SW = (_span("fc_hat"), _span("fv_hat"), _span("fl_hat"), _span("age"),
+                            _span("sw"))
+(_CYCLE, _T, _PHASE, _FK_OK, _FK_ITER, _MAX_AGE, _STATUS, _LATE, _COMPUTE, _TPDO_LAT, _RPDO_SEND,
+ _CYCLE_S, _WINDOW, _SYNC, _FLAGS) = (_COLS[c] for c in (
+     "cycle", "t", "phase", "fk_ok", "fk_iter", "max_age", "status", "lateness_s", "compute_s",
+     "tpdo_latency_s", "rpdo_send_s", "cycle_s", "window", "sync", "flags"))
 
 
 @dataclass
@@ -119,6 +141,9 @@ class RunOptions:
     tpdo_wait_fraction: float | None = None
     handle_signals: bool = True
     plots: bool = True
+    #: run.csv and the CAN log in its text format at close: None: when the run is no longer
+    #: than run.record.text_max_s; True/False: always/never (run.bin and the CAN spool stay)
+    text: bool | None = None
     fault_hook: Callable[[int], None] | None = None   # called every cycle (fault campaigns)
     # -- safety and fault injection (docs/safety.md) --
     #: fault spec for the bus run() opens itself (compact string, docs/faults.md); None: the
@@ -126,8 +151,9 @@ class RunOptions:
     faults: str | None = None
     #: (side, FaultyBus) pairs whose injected-fault logs go into run.json
     injectors: list[tuple[str, Any]] = field(default_factory=list)
-    #: lockstep: wait this long for the first TPDO of a cycle, then as long as frames keep
-    #: coming at most ``lockstep_gap_s`` apart (a missing TPDO costs one gap, not a timeout)
+    #: lockstep on a bus that cannot answer inside send() (another process): wait this long
+    #: for the first TPDO of a cycle, then as long as frames keep coming at most
+    #: ``lockstep_gap_s`` apart (a missing TPDO costs one gap, not a timeout)
     lockstep_first_s: float = 0.5
     lockstep_gap_s: float = 0.02
     #: a leg that moves more than this times the cylinder's speed limit in one cycle is an
@@ -163,19 +189,6 @@ class _StopRequest:
             self.fault = True
 
 
-class _Cycle:
-    """Where the loop is (so an exception mid-cycle still leaves that cycle's row)."""
-
-    def __init__(self) -> None:
-        self.cycle = 0          # loop cycle (record row)
-        self.sync = 0           # hw.cycle of the current cycle
-        self.phase = PHASES["start"]
-        self.row_pending = False
-        self.sync0 = 0          # hw.cycle before the first loop cycle
-        self.moving = False     # the drives are enabled (or a dry run has begun its motion)
-        self.pacer: Pacer | None = None   # real time: its count of skipped deadlines
-
-
 def _default_out_dir(cfg: "Config", opts: RunOptions) -> Path:
     stamp = time.strftime("%Y%m%d-%H%M%S")
     base = Path(cfg["run"]["out_dir"])
@@ -188,14 +201,17 @@ def _default_out_dir(cfg: "Config", opts: RunOptions) -> Path:
 
 
 def run(cfg: "Config", opts: RunOptions, *, bus: "can.BusABC | None" = None,
-        echo: Callable[[str], None] = print) -> RunResult:
+        echo: Callable[[str], None] = print,
+        accounts: Callable[[], dict[str, float]] | None = None) -> RunResult:
     """Run one motion with one controller against the drives behind ``bus`` (or the bus of
     ``can.interface``/``can.channel``). Configuration errors and refusals before motion raise
-    (one line); everything after the drives are enabled ends in a record and an exit code."""
+    (one line); everything after the drives are enabled ends in a record and an exit code.
+    ``accounts()``: seconds an in-process rig spent so far, by part (its ``_inside_master``
+    share is taken out of the drive interface's time), for ``timing.parts_us``."""
     from stewart_hil.bus.hardware import DriveInterface
     from stewart_hil.control.laws import make_controller
     from stewart_hil.model import Model, forward_kinematics
-    from stewart_hil.trajectory import load_trajectory, move, prepare, stop_from
+    from stewart_hil.trajectory import load_trajectory, move, prepare
     from stewart_hil.trajectory.table import concat
 
     period = float(cfg["run"]["period_s"])
@@ -223,16 +239,18 @@ def run(cfg: "Config", opts: RunOptions, *, bus: "can.BusABC | None" = None,
 
     hw = DriveInterface(cfg, bus=bus, log_path=out_dir / "can", echo=echo)
     stop = _StopRequest()
-    cyc = _Cycle()
     rt_report = RealtimeReport()
+    loop: CycleLoop | None = None
     record: RunRecord | None = None
-    events: list[dict[str, Any]] = []
+    stats = RunStats(cfg)
     old_handlers: dict[int, Any] = {}
     summary: dict[str, Any] = {}
+    acc0: dict[str, float] = {}
     pending: BaseException | None = None
     refusal: BaseException | None = None
     problems: list[str] = []
     final_states: dict[str, str | None] = {}
+    t_end = math.nan
 
     def on_signal(signum: int, _frame: Any) -> None:
         stop.request(f"signal {signal.Signals(signum).name}")
@@ -245,8 +263,13 @@ def run(cfg: "Config", opts: RunOptions, *, bus: "can.BusABC | None" = None,
         if opts.verify_maps and cfg.get("can.commissioning") != "verify":
             verify_pdo_maps(hw)      # what was written, read back (verify mode read it all)
         hw.begin_cyclic()
+        pacing: RealtimePacing | LockstepPacing = LockstepPacing(
+            opts.lockstep_first_s, opts.lockstep_gap_s) if opts.lockstep else RealtimePacing(
+            period, float(cfg["run"]["spin_s"]),
+            (opts.tpdo_wait_fraction if opts.tpdo_wait_fraction is not None
+             else float(cfg["run"]["tpdo_wait_fraction"])) * period)
         # -- a few SYNCs with the drives disabled: every TPDO answers, the legs are measured --
-        y0 = _pre_cycles(hw, opts, float(cfg["drive"]["lockstep_timeout_s"]))
+        y0 = _pre_cycles(hw, opts)
         check_start_legs(cfg, y0)
         fk0 = forward_kinematics(model, y0, np.zeros(6))
         if not fk0.ok:
@@ -263,31 +286,26 @@ def run(cfg: "Config", opts: RunOptions, *, bus: "can.BusABC | None" = None,
         table = concat(prepare(move(q0, motion.start_pose, move_s), bare, model), motion_table,
                        name=f"{motion.name} with move-to-start")
         controller.reset(table, y0=y0)
-        n_cycles = len(table) if opts.max_cycles is None else min(len(table), opts.max_cycles)
-        stop_n = int(math.ceil(float(cfg["run"]["stop_ramp_s"]) / period))
-        hold_n = int(math.ceil(opts.hold_s / period))
-        qs_n = _quick_stop_cycles(cfg)
         if stop.reason is not None:          # a signal during the start-up: nothing moved
             raise KeyboardInterrupt
-        enable_n = _enable_cycles(cfg)
-        record = RunRecord(out_dir, record_columns(),
-                           n_cycles + stop_n + hold_n + qs_n + enable_n + 8)
+        record = RunRecord(out_dir, record_columns(), stats.update)
         rt_report = apply_realtime(cfg["run"]["realtime"], enable=not opts.lockstep)
         for line in rt_report.lines():
             echo(f"realtime         {line}")
         if opts.dry_run:
             echo("drives           left disabled: dry run, torques recorded, not sent")
-        cyc.sync0 = hw.cycle
+        loop = CycleLoop(bare, opts, hw, controller, model, table, record, stop, pacing, q0, y0,
+                         echo)
+        acc0 = accounts() if accounts is not None else {}   # the loop's share only
         from stewart_hil.runtime.live import LiveView
 
-        with LiveView(opts.live, f"{opts.trajectory} / {opts.controller}") as live:
-            _cycle_loop(bare, opts, hw, controller, model, table, n_cycles, record, stop,
-                        events, stop_from, prepare, stop_n, hold_n, qs_n, q0, y0, cyc, echo,
-                        live if opts.live else None)
+        with LiveView(opts.live, f"{opts.trajectory} / {opts.controller}", record,
+                      hw.budget.fraction, period, float(cfg["run"]["late_fraction"])):
+            loop.run()
     except KeyboardInterrupt:
         stop.request("interrupted")
     except Exception as exc:  # noqa: BLE001 - every error after commissioning ends in a record
-        if record is None or not cyc.moving:   # refused before motion: nothing moved
+        if record is None or loop is None or not loop.moving:   # refused: nothing moved
             refusal = exc
             if record is None:
                 _close_quietly(hw)
@@ -297,17 +315,21 @@ def run(cfg: "Config", opts: RunOptions, *, bus: "can.BusABC | None" = None,
             stop.request(f"refused: {exc}")
         else:
             s = SafeStop("error", f"{type(exc).__name__}: {exc}" if not isinstance(
-                exc, StewartError) else str(exc), cyc.cycle, cyc.sync, cyc.cycle * period)
+                exc, StewartError) else str(exc), loop.cycle, loop.sync, loop.cycle * period)
             stop.safe_stop(s)
             echo(s.line())
             if not isinstance(exc, StewartError):
                 pending = exc   # a bug: re-raised (with its traceback) once all is closed
     finally:
+        t_end = time.perf_counter()
+        acc1 = accounts() if accounts is not None and loop is not None else {}
         release_realtime()
         for s_, h in old_handlers.items():
             signal.signal(s_, h)
-        if record is not None and cyc.row_pending:
-            _partial_row(record, cyc, period)
+        if loop is not None:
+            loop.close_row()
+        text = opts.text if opts.text is not None else (
+            record is not None and record.n * period <= float(cfg["run"]["record"]["text_max_s"]))
         try:
             if hw.state.value in ("active", "fault"):
                 problems += hw.deactivate(quick_stop=stop.fault)
@@ -316,21 +338,353 @@ def run(cfg: "Config", opts: RunOptions, *, bus: "can.BusABC | None" = None,
                 final_states = _final_states(hw, problems)
         finally:
             hw.end_cyclic()
-            problems += hw.close()
+            problems += hw.close(text_log=bool(text))
             if own_bus is not None:
                 own_bus.shutdown()
             if record is not None:
-                summary = _summary(cfg, opts, hw, controller, record, stop, events, rt_report,
-                                   problems, cyc, final_states, injectors)
+                summary = _summary(cfg, opts, hw, controller, stats, record, stop, loop,
+                                   rt_report, problems, final_states, injectors)
+                if loop is not None:
+                    summary["timing"].update(_parts(loop, acc0, acc1))
                 summary["exit_code"] = _exit_code(stop, refusal)
-                record.close(summary)
+                record.close(summary, text=bool(text))
                 if opts.plots:
-                    _plots(record, out_dir, period, f"{opts.trajectory} / {opts.controller}")
+                    _plots(out_dir, period, f"{opts.trajectory} / {opts.controller}")
+                summary["close_s"] = time.perf_counter() - t_end
     if pending is not None:
         raise pending
     if refusal is not None:
         raise refusal
     return RunResult(_exit_code(stop, refusal), out_dir, summary)
+
+
+class CycleLoop:
+    """The cyclic phase of a run as a state machine: :meth:`step` is one transition (if due) and
+    one cycle (:meth:`cycle`: read -> update -> write -> record). :meth:`run` steps until done."""
+
+    def __init__(self, cfg: "Config", opts: RunOptions, hw: Any, controller: Any, model: Any,
+                 table: Any, record: RunRecord, stop: _StopRequest,
+                 pacing: RealtimePacing | LockstepPacing, q0: np.ndarray, y0: np.ndarray,
+                 echo: Callable[[str], None]) -> None:
+        from stewart_hil.model import forward_kinematics
+
+        self.cfg = cfg
+        self.opts = opts
+        self.hw = hw
+        self.controller = controller
+        self.model = model
+        self.record = record
+        self.stop = stop
+        self.pacing = pacing
+        self.echo = echo
+        self._fk = forward_kinematics
+        self.period = float(cfg["run"]["period_s"])
+        self.table = table
+        self.n_cycles = len(table) if opts.max_cycles is None else min(len(table),
+                                                                        opts.max_cycles)
+        self.hold_n = int(math.ceil(opts.hold_s / self.period))
+        self.qs_n = _quick_stop_cycles(cfg)
+        self.stale_limit = int(cfg["can"]["stale_cycles"])
+        #: the first row of the motion (the move's table minus its end point: table.concat)
+        self.motion_start = int(math.ceil(float(cfg["run"]["move_to_start_s"]) / self.period
+                                          - 1e-9))
+        self.enabled = not opts.dry_run           # the drives are enabled by this run
+        self.monitor = SafetyMonitor(
+            cfg, hw.node_ids, rate_margin=opts.leg_rate_margin, enabled=self.enabled,
+            not_sent_reason=lambda: f"drive interface {hw.state.value}: {hw.fault_reason}")
+        self.counters = hw.link.counters
+        self.monitor.arm(y0, self.counters.tx_errors,
+                         self.counters.bad_length + self.counters.unknown_id)
+        self.events: list[dict[str, Any]] = []
+        self._law = controller.record()           # views of the law's arrays (updated in place)
+        self._per_leg = len(hw.layout.sync_tpdos)
+        self._zeros = np.zeros(N_LEGS)
+        self._q_prev = q0.copy()
+        # -- state --
+        self.phase = Phase.ENABLE if self.enabled else Phase.START
+        self.moving = not self.enabled            # the drives enabled (or a dry run began)
+        self.done = False
+        self.k = 0                                # row of the active table
+        self.cycle = 0                            # loop cycle (record row)
+        self.sync = 0                             # hw.cycle of the current cycle
+        self.sync0 = hw.cycle                     # hw.cycle before the first loop cycle
+        self.hold_left = self.hold_n
+        self.safe_left = 0
+        self.safe_cycles = 0
+        self.expect: int | None = None            # safe stop, silent legs: TPDOs to expect
+        self.row_open = False                     # a row begun, not finished (on errors)
+        self._pending: tuple[Any, ...] | None = None   # real time: the row finished next cycle
+        #: seconds per part of the cycles so far (``timing.parts_us`` of run.json): ``hw`` is
+        #: the drive interface's calls (SYNC, TPDO wait, read, write), anything an in-process rig
+        #: does inside them included
+        self.parts = dict.fromkeys(("hw", "control", "forward_kinematics", "safety", "record"),
+                                   0.0)
+        self.wall_s = 0.0                         # from the first cycle to the loop's end
+
+    # -- the state machine ----------------------------------------------------------------------
+
+    @property
+    def stopping(self) -> bool:
+        return self.phase in (Phase.STOP, Phase.HOLD)
+
+    @property
+    def safe(self) -> bool:
+        return self.phase is Phase.SAFE_STOP
+
+    def run(self) -> None:
+        if self.enabled:
+            self.monitor.enabled = False
+            self.hw.request_enable()              # the drives walk CiA 402 inside the loop
+        self.pacing.start()
+        t0 = time.perf_counter()
+        try:
+            while not self.done:
+                self.step()
+        finally:
+            self.wall_s = time.perf_counter() - t0
+            if self._pending is not None:   # real time: the last row, no checks, the record
+                try:
+                    self.flush_pending(check=False)
+                except Exception:  # noqa: BLE001 - already leaving; the first error is the one
+                    pass
+
+    def step(self) -> None:
+        """The transition due before this cycle, then the cycle (unless the loop is done)."""
+        stop = self.stop
+        if self.phase is Phase.ENABLE:
+            state = self.hw.state.value
+            if state == "active":
+                self._enter_start()
+            elif state == "fault":
+                raise CommsError(f"enabling the drives failed: {self.hw.fault_reason}")
+            elif stop.reason is not None:
+                self.done = True                  # a signal while enabling: nothing moved yet
+                return
+        if stop.reason is not None and not self.safe and (stop.fault or not self.stopping):
+            if stop.fault or not self._enter_stop():
+                self._enter_safe_stop()
+                if self.done:
+                    return
+        if not self.stopping and not self.safe and self.k >= self.n_cycles:
+            stop.request("end of motion" if self.n_cycles >= len(self.table) else
+                         f"cycle limit ({self.n_cycles} cycles)")
+            return                                # the stop ramp is entered next step
+        if self.stopping and self.k >= len(self.table):
+            if self.hold_left <= 0:
+                self.done = True
+                return
+            self.hold_left -= 1
+            self.phase = Phase.HOLD
+        self.cycle_once()
+
+    def _enter_start(self) -> None:
+        self.moving = True
+        self.monitor.enabled = True
+        self.phase = Phase.START
+        self.echo(f"drives           operation enabled (CST) after {self.cycle} cycles")
+
+    def _enter_stop(self) -> bool:
+        """One stop path: a smooth ramp to hold from the current desired state. False when the
+        ramp is refused (then it is a safe stop)."""
+        from stewart_hil.trajectory import prepare, stop_from
+
+        kk = min(self.k, len(self.table) - 1)
+        tab = self.table
+        seg = stop_from(tab.q_d[kk], tab.q_d_dot[kk], tab.q_d_ddot[kk],
+                        float(self.cfg["run"]["stop_ramp_s"]))
+        try:
+            table = prepare(seg, self.cfg, self.model)
+        except StewartError as exc:
+            s = SafeStop("stop_ramp", f"stop ramp refused: {exc}", self.cycle, self.hw.cycle,
+                         self.cycle * self.period)
+            self.stop.safe_stop(s)
+            self.echo(s.line())
+            return False
+        self.table = table
+        self.controller.bind(table)
+        self.k = 0
+        self.phase = Phase.STOP
+        return True
+
+    def _enter_safe_stop(self) -> None:
+        self.phase = Phase.SAFE_STOP
+        self.safe_left = self.qs_n
+        if not self.enabled:
+            self.done = True                      # nothing is enabled: nothing to stop
+            return
+        self.hw.quick_stop(self.stop.reason or "safe stop")
+
+    # -- one cycle -------------------------------------------------------------------------------
+
+    def cycle_once(self) -> None:
+        """read -> update -> write -> record, and the phase bookkeeping after it."""
+        hw = self.hw
+        perf = time.perf_counter
+        lateness = self.pacing.wait()
+        t_sync = perf()
+        self.sync = hw.sync()
+        t_a = perf()
+        self.row_open = True
+        if self.opts.fault_hook is not None:
+            self.opts.fault_hook(self.cycle)
+        self.flush_pending()          # real time: the last cycle's FK, checks and row, now
+        t_b = perf()
+        self.pacing.wait_tpdos(hw, t_sync, self.expect)
+        t_rx = perf()
+        m = hw.read()
+        t_r = perf()
+        kk = min(self.k, len(self.table) - 1)
+        # a fault the last cycle's deferred checks found: zero force now, the safe stop (quick
+        # stop) at the top of the next cycle
+        enabling = self.phase is Phase.ENABLE
+        hold_off = self.safe or enabling or self.stop.fault
+        u = self._zeros if hold_off else self.controller.update(kk, m.lengths_m)
+        t_c = perf()
+        sent = hw.write(u)
+        t_w = perf()
+        parts = self.parts
+        parts["hw"] += (t_a - t_sync) + (t_r - t_b) + (t_w - t_c)
+        parts["control"] += t_c - t_r
+        work = (self.cycle, self.sync, int(self.phase), self.table, kk, m, u, sent, self.safe,
+                enabling, lateness, t_sync, t_rx, t_c, t_w)
+        if self.pacing.defer_rows:
+            self._pending = work
+            self.row_open = False     # its row is `_pending` (written on every way out)
+        else:
+            self._finish(*work, immediate=True)
+        self._after_cycle(m)
+
+    def _after_cycle(self, m: Any) -> None:
+        if self.safe:
+            self.safe_cycles += 1
+            self.safe_left -= 1
+            # done when every drive shows its torque off; a drive that does not answer any more
+            # gets the whole quick-stop time (it brakes on its own while SYNC goes on); when
+            # none answers, SYNC stops at once and the drives' own watchdogs take over
+            alive = m.age_cycles <= self.stale_limit
+            n_alive = int(alive.sum())
+            self.expect = n_alive * self._per_leg if n_alive < len(alive) else None
+            if n_alive == 0 or self.safe_left <= 0 or (
+                    self.safe_cycles > 1 and n_alive == len(alive)
+                    and _all_stopped(m.statuswords, alive)):
+                self.cycle += 1
+                self.done = True
+                return
+            if self.safe_cycles % (self.stale_limit + 1) == 0:
+                self.hw.quick_stop(self.stop.reason or "safe stop")   # in case it was lost
+        elif self.phase is Phase.ENABLE:
+            self.cycle += 1
+            return                        # the table starts once the drives are enabled
+        elif not self.stopping and self.k + 1 >= self.motion_start:
+            self.phase = Phase.MOTION
+        self.k += 1
+        self.cycle += 1
+
+    def _finish(self, c_cycle: int, c_sync: int, c_phase: int, tab: Any, kk: int, m: Any,
+                u: Any, sent: bool, c_safe: bool, c_enabling: bool, lateness: float,
+                t_sync: float, t_rx: float, t_c: float, t_w: float, *, immediate: bool,
+                check: bool = True) -> None:
+        """FK of the measured legs, the safety checks and the record row of one cycle (its
+        values as they were in that cycle: the law's and the table's arrays do not change
+        before the next update)."""
+        perf = time.perf_counter
+        t0 = perf()
+        y = m.lengths_m
+        fk = self._fk(self.model, y, self._q_prev, tol=1e-10, max_iter=8)
+        if fk.ok:
+            self._q_prev = fk.q
+        t1 = perf()
+        ages = m.age_cycles
+        max_age = int(ages.max())
+        if m.events:
+            for ev in m.events:
+                self.events.append({"cycle": c_cycle, "sync": c_sync, "kind": ev.kind,
+                                    "node": ev.node, "code": ev.code, "message": str(ev)})
+        t_now = c_cycle * self.period
+        found = None
+        monitor = self.monitor
+        counters = self.counters
+        if check:
+            armed = monitor.enabled
+            if c_enabling:
+                monitor.enabled = False     # as it was in that cycle (the drives enabling)
+            try:
+                found = monitor.check(c_cycle, c_sync, t_now, m, y, max_age, fk.ok,
+                                      fk.reason if not fk.ok else "",
+                                      self.controller.fault, sent or c_safe, counters.tx_errors,
+                                      counters.bad_length + counters.unknown_id)
+            finally:
+                monitor.enabled = armed
+        t2 = perf()
+        refuse = found is not None and not c_safe and c_enabling
+        if found is not None and not c_safe and not c_enabling:
+            self.stop.safe_stop(found)
+        law = self._law
+        row = self.record.row()
+        row[_CYCLE] = c_cycle
+        row[_T] = t_now
+        row[_PHASE] = c_phase
+        row[_Q_D] = tab.q_d[kk]
+        if fk.ok:
+            row[_Q] = fk.q
+        row[_Y_D] = tab.y_d[kk]
+        row[_Y] = y
+        row[_U] = u
+        row[_FC] = law["Fc_hat"]
+        row[_FV] = law["Fv_hat"]
+        row[_FL] = law["F_L_hat"]
+        row[_FK_OK] = 1.0 if fk.ok else 0.0
+        row[_FK_ITER] = fk.iterations
+        row[_MAX_AGE] = max_age
+        row[_STATUS] = self.controller.status
+        row[_LATE] = lateness
+        row[_COMPUTE] = t_c - t_rx
+        row[_TPDO_LAT] = t_rx - t_sync
+        row[_RPDO_SEND] = t_w - t_c
+        # lockstep: SYNC to the end of this row; real time: SYNC to the RPDOs sent (this row
+        # is finished inside the next cycle's TPDO wait)
+        row[_CYCLE_S] = (time.perf_counter() if immediate else t_w) - t_sync
+        row[_WINDOW] = 1.0 if (c_phase == Phase.MOTION and tab.window[kk]) else 0.0
+        row[_SYNC] = c_sync
+        row[_FLAGS] = monitor.flags
+        row[_AGE] = ages
+        row[_SW] = m.statuswords
+        self.hw.commit_log()
+        parts = self.parts
+        parts["forward_kinematics"] += t1 - t0
+        parts["safety"] += t2 - t1
+        parts["record"] += perf() - t2
+        if immediate:
+            self.row_open = False
+        if refuse:
+            assert found is not None
+            if immediate:
+                self.cycle += 1
+            raise CommsError(f"while enabling the drives: {found.message}")
+        if found is not None and not c_safe:
+            self.echo(found.line())      # once: the cycle is complete, nothing waits on it
+
+    def flush_pending(self, check: bool = True) -> None:
+        """Real time: finish the last cycle's row (now, inside this cycle's TPDO wait)."""
+        work, self._pending = self._pending, None
+        if work is not None:
+            self._finish(*work, immediate=False, check=check)
+
+    def close_row(self) -> None:
+        """On the way out: a row begun but not finished, completed with what is known (cycle,
+        t, phase, sync)."""
+        if self.row_open:
+            row = self.record.row()
+            row[_CYCLE] = self.cycle
+            row[_T] = self.cycle * self.period
+            row[_PHASE] = int(self.phase)
+            row[_SYNC] = self.sync
+            self.row_open = False
+            self.cycle += 1
+
+
+# ------------------------------------------------------------------------------------------------
+# Start-up and shutdown helpers
 
 
 def _exit_code(stop: _StopRequest, refusal: BaseException | None) -> int:
@@ -350,51 +704,18 @@ def _quick_stop_cycles(cfg: "Config") -> int:
         int(cfg["can"]["stale_cycles"]) + 2
 
 
-def _enable_cycles(cfg: "Config") -> int:
-    """The most cycles the in-loop enabling may take (hw.request_enable: can.state_timeout_s)."""
-    period = float(cfg["run"]["period_s"])
-    return max(10, int(float(cfg["can"]["state_timeout_s"]) / period)) + 4
-
-
-def _wait_tpdos(hw: Any, lockstep: bool, wait_rt: float, first_s: float, gap_s: float,
-                t_sync: float, expect: int | None = None) -> bool:
-    """Real time: wait up to ``wait_rt``. Lockstep: wait up to ``first_s`` for the first TPDO
-    of the cycle, then as long as TPDOs keep coming at most ``gap_s`` apart (a missing TPDO costs
-    one gap, not a timeout); with ``expect`` (fewer than all: legs known silent), return once
-    that many are in. True when every synchronous TPDO of this cycle is in."""
-    if not lockstep:
-        return bool(hw.wait_tpdos(wait_rt))
-    slice_s = min(gap_s, 0.002)
-    if hw.wait_tpdos(slice_s):          # the usual case: all in within the first slice
-        return True
-    perf = time.perf_counter
-    seen = hw.fresh_tpdos
-    last = perf()
-    while True:
-        if expect is not None and seen >= expect:
-            return False                # every leg that still answers is in
-        if hw.wait_tpdos(slice_s):
-            return True
-        now = perf()
-        n = hw.fresh_tpdos
-        if n != seen:
-            seen, last = n, now
-        elif (seen > 0 and now - last >= gap_s) or now - t_sync >= first_s:
-            return False
-
-
-def _pre_cycles(hw: Any, opts: RunOptions, timeout_s: float) -> np.ndarray:
+def _pre_cycles(hw: Any, opts: RunOptions) -> np.ndarray:
     """SYNC cycles with the drives disabled until every synchronous TPDO answered in one cycle
     (at least ``opts.pre_cycles``); returns the measured legs. Refuses (CommsError) when a node's
     TPDOs never come."""
-    first = max(opts.lockstep_first_s, 0.05)
+    pacing = LockstepPacing(max(opts.lockstep_first_s, 0.05), max(opts.lockstep_gap_s, 0.01))
     n_min = max(1, opts.pre_cycles)
     m = None
     complete_runs = 0
-    for k in range(n_min + 10):
+    for _ in range(n_min + 10):
         t0 = time.perf_counter()
         hw.sync()
-        ok = _wait_tpdos(hw, True, 0.0, first, max(opts.lockstep_gap_s, 0.01), t0)
+        ok = pacing.wait_tpdos(hw, t0, None)
         hw.write(np.zeros(hw.n))
         m = hw.read()
         complete_runs = complete_runs + 1 if ok and int(m.age_cycles.max()) == 0 else 0
@@ -411,21 +732,6 @@ def _close_quietly(hw: Any) -> None:
         hw.close()
     except Exception:  # noqa: BLE001 - already failing; the first error is what the user sees
         pass
-
-
-def _send_quick_stop(hw: Any, reason: str) -> None:
-    """Every drive to quick stop now (the event RPDO that maps 0x6040; hot-path safe)."""
-    hw.quick_stop(reason)
-
-
-def _partial_row(record: RunRecord, cyc: _Cycle, period: float) -> None:
-    row = record.row()
-    row[_COLS["cycle"]] = cyc.cycle
-    row[_COLS["t"]] = cyc.cycle * period
-    row[_COLS["phase"]] = cyc.phase
-    row[_COLS["sync"]] = cyc.sync
-    cyc.row_pending = False
-    cyc.cycle += 1
 
 
 def _final_states(hw: Any, problems: list[str]) -> dict[str, str | None]:
@@ -449,272 +755,6 @@ def _final_states(hw: Any, problems: list[str]) -> dict[str, str | None]:
     return out
 
 
-def _cycle_loop(cfg: "Config", opts: RunOptions, hw: Any, controller: Any, model: Any,
-                table: Any, n_cycles: int, record: RunRecord, stop: _StopRequest,
-                events: list[dict[str, Any]], stop_from: Any, prepare: Any, stop_n: int,
-                hold_n: int, qs_n: int, q0: np.ndarray, y0: np.ndarray, cyc: _Cycle,
-                echo: Callable[[str], None], live: Any = None) -> None:
-    from stewart_hil.model import forward_kinematics
-
-    period = float(cfg["run"]["period_s"])
-    lockstep = opts.lockstep
-    late_limit = float(cfg["run"]["late_fraction"]) * period
-    wait_rt = (opts.tpdo_wait_fraction if opts.tpdo_wait_fraction is not None
-               else float(cfg["run"]["tpdo_wait_fraction"])) * period
-    first_s, gap_s = opts.lockstep_first_s, opts.lockstep_gap_s
-    stale_limit = int(cfg["can"]["stale_cycles"])
-    enabled = not opts.dry_run
-    monitor = SafetyMonitor(cfg, hw.node_ids, rate_margin=opts.leg_rate_margin, enabled=enabled,
-                            not_sent_reason=lambda: f"drive interface {hw.state.value}: "
-                                                    f"{hw.fault_reason}")
-    counters = hw.link.counters
-    monitor.arm(y0, counters.tx_errors, counters.bad_length + counters.unknown_id)
-    pacer = Pacer(period, float(cfg["run"]["spin_s"]))
-    if not lockstep:
-        cyc.pacer = pacer
-    zeros = np.zeros(N_LEGS)
-    # the first row of the motion (the move's table minus its end point: trajectory.table.concat)
-    motion_start = int(math.ceil(float(cfg["run"]["move_to_start_s"]) / period - 1e-9))
-    k = 0                 # row of the active table
-    stopping = False      # smooth stop (ramp, hold)
-    safe = False          # safe stop (quick stop, zero torque)
-    safe_left = 0
-    safe_cycles = 0
-    hold_left = hold_n
-    if not lockstep:
-        pacer.start()
-    perf = time.perf_counter
-    rec = controller.record()      # views of the law's arrays (updated in place)
-    per_leg = len(hw.layout.sync_tpdos)
-    expect: int | None = None      # safe stop with silent legs: the TPDOs still to expect
-    # the drives are enabled inside the loop (SYNC never pauses, so no drive's SYNC watchdog
-    # can fire while they walk the CiA 402 machine); zero torque until all are enabled
-    enabling = enabled
-    if enabling:
-        monitor.enabled = False
-        hw.request_enable()
-        cyc.phase = PHASES["enable"]
-    else:
-        cyc.moving = True
-    q_prev_box = [q0.copy()]
-    pending: tuple[Any, ...] | None = None
-
-    def finish(c_cycle: int, c_sync: int, c_phase: int, tab: Any, kk: int, m: Any, y: Any,
-               u: Any, sent: bool, c_safe: bool, c_enabling: bool, lateness: float,
-               t_sync: float, t_rx: float, t_c: float, t_w: float, immediate: bool,
-               check: bool = True) -> None:
-        """FK of the measured legs, the safety checks and the record row of one cycle (its
-        values as they were in that cycle: the law's and the table's arrays do not change
-        before the next update)."""
-        fk = forward_kinematics(model, y, q_prev_box[0], tol=1e-10, max_iter=8)
-        if fk.ok:
-            q_prev_box[0] = fk.q
-        ages = m.age_cycles
-        max_age = int(ages.max())
-        if m.events:
-            for ev in m.events:
-                events.append({"cycle": c_cycle, "sync": c_sync, "kind": ev.kind,
-                               "node": ev.node, "code": ev.code, "message": str(ev)})
-        t_now = c_cycle * period
-        found = None
-        if check:
-            armed = monitor.enabled
-            if c_enabling:
-                monitor.enabled = False     # as it was in that cycle (the drives enabling)
-            try:
-                found = monitor.check(c_cycle, c_sync, t_now, m, y, max_age, fk.ok,
-                                      fk.reason if not fk.ok else "",
-                                      controller.fault, sent or c_safe, counters.tx_errors,
-                                      counters.bad_length + counters.unknown_id)
-            finally:
-                monitor.enabled = armed
-        refuse = found is not None and not c_safe and c_enabling
-        if found is not None and not c_safe and not c_enabling:
-            stop.safe_stop(found)
-        row = record.row()
-        row[0] = c_cycle
-        row[1] = t_now
-        row[2] = c_phase
-        row[_Q_D] = tab.q_d[kk]
-        row[_Q] = fk.q if fk.ok else np.nan
-        row[_Y_D] = tab.y_d[kk]
-        row[_Y] = y
-        row[_U] = u
-        row[_FC] = rec["Fc_hat"]
-        row[_FV] = rec["Fv_hat"]
-        row[_FL] = rec["F_L_hat"]
-        row[_FK_OK] = 1.0 if fk.ok else 0.0
-        row[_FK_ITER] = fk.iterations
-        row[_MAX_AGE] = max_age
-        row[_STATUS] = controller.status
-        row[_LATE] = lateness
-        row[_COMPUTE] = t_c - t_rx
-        row[_TPDO_LAT] = t_rx - t_sync
-        row[_RPDO_SEND] = t_w - t_c
-        # lockstep: SYNC to the end of this row; real time: SYNC to the RPDOs sent (this row
-        # is finished inside the next cycle's TPDO wait)
-        row[_CYCLE_S] = (perf() if immediate else t_w) - t_sync
-        row[_WINDOW] = 1.0 if (c_phase == PHASES["motion"] and tab.window[kk]) else 0.0
-        row[_SYNC] = c_sync
-        row[_FLAGS] = monitor.flags
-        row[_AGE] = ages
-        if immediate:
-            cyc.row_pending = False
-        if refuse:
-            assert found is not None
-            if immediate:
-                cyc.cycle += 1
-            raise CommsError(f"while enabling the drives: {found.message}")
-        if found is not None and not c_safe:
-            echo(found.line())          # once: the cycle is complete, nothing waits on it
-        if live is not None and c_cycle % 64 == 63:
-            _live_snapshot(live, record, cyc, hw, m, period, late_limit)
-
-    try:
-        while True:
-            if enabling:
-                state = hw.state.value
-                if state == "active":
-                    enabling = False
-                    cyc.moving = True
-                    monitor.enabled = True
-                    cyc.phase = PHASES["start"]
-                    echo(f"drives           operation enabled (CST) after {cyc.cycle} cycles")
-                elif state == "fault":
-                    raise CommsError(f"enabling the drives failed: {hw.fault_reason}")
-                elif stop.reason is not None:
-                    break               # a signal while enabling: nothing moved yet
-            if stop.reason is not None and not safe and (stop.fault or not stopping):
-                if stop.fault:
-                    safe = True
-                else:
-                    # one stop path: smooth ramp to hold from the current desired state
-                    stopping = True
-                    kk = min(k, len(table) - 1)
-                    seg = stop_from(table.q_d[kk], table.q_d_dot[kk], table.q_d_ddot[kk],
-                                    float(cfg["run"]["stop_ramp_s"]))
-                    try:
-                        table = prepare(seg, cfg, model)
-                    except StewartError as exc:
-                        s = SafeStop("stop_ramp", f"stop ramp refused: {exc}", cyc.cycle, hw.cycle,
-                                     cyc.cycle * period)
-                        stop.safe_stop(s)
-                        echo(s.line())
-                        safe = True
-                    else:
-                        controller.bind(table)
-                        k = 0
-                        cyc.phase = PHASES["stop"]
-                if safe:
-                    cyc.phase = PHASES["safe_stop"]
-                    safe_left = qs_n
-                    if not enabled:
-                        break         # nothing is enabled: nothing to stop
-                    _send_quick_stop(hw, stop.reason or "safe stop")
-            if not stopping and not safe and k >= n_cycles:
-                stop.request("end of motion" if n_cycles >= len(table) else
-                             f"cycle limit ({n_cycles} cycles)")
-                continue
-            if stopping and not safe and k >= len(table):
-                if hold_left <= 0:
-                    break
-                hold_left -= 1
-                cyc.phase = PHASES["hold"]
-            lateness = math.nan
-            if not lockstep:
-                _, lateness = pacer.wait()
-            t_sync = perf()
-            cyc.sync = hw.sync()
-            cyc.row_pending = True
-            if opts.fault_hook is not None:
-                opts.fault_hook(cyc.cycle)
-            wait = wait_rt
-            if pending is not None:       # real time: the last cycle's FK, checks and row
-                last, pending = pending, None
-                finish(*last, False)
-                wait = max(0.0, wait_rt - (perf() - t_sync))
-            _wait_tpdos(hw, lockstep, wait, first_s, gap_s, t_sync, expect)
-            t_rx = perf()
-            m = hw.read()
-            y = m.lengths_m
-            kk = min(k, len(table) - 1)
-            # a fault the last cycle's deferred checks found: zero force now, the safe stop
-            # (quick stop) at the top of the next cycle
-            hold_off = safe or enabling or stop.fault
-            u = zeros if hold_off else controller.update(kk, y)
-            t_c = perf()
-            sent = hw.write(u)
-            t_w = perf()
-            # -- after the command is out: FK, safety, record ---------------------------------
-            # lockstep: now; real time: deferred into the next cycle's TPDO wait (after its
-            # SYNC), where the loop would only wait: the critical path is SYNC -> read -> law ->
-            # RPDOs
-            ages = m.age_cycles
-            if lockstep:
-                finish(cyc.cycle, cyc.sync, cyc.phase, table, kk, m, y, u, sent, safe, enabling,
-                       lateness, t_sync, t_rx, t_c, t_w, True)
-            else:
-                pending = (cyc.cycle, cyc.sync, cyc.phase, table, kk, m, y, u, sent, safe,
-                           enabling, lateness, t_sync, t_rx, t_c, t_w)
-                cyc.row_pending = False     # its row is `pending` (written on every way out)
-            if safe:
-                safe_cycles += 1
-                safe_left -= 1
-                # done when every drive shows its torque off; a drive that does not answer any
-                # more gets the whole quick-stop time (it brakes on its own while SYNC goes on);
-                # when none answers, SYNC stops at once and the drives' own watchdogs take over
-                alive = ages <= stale_limit
-                n_alive = int(alive.sum())
-                expect = n_alive * per_leg if n_alive < len(alive) else None
-                if n_alive == 0 or safe_left <= 0 or (
-                        safe_cycles > 1 and n_alive == len(alive)
-                        and _all_stopped(m.statuswords, alive)):
-                    cyc.cycle += 1
-                    break
-                if safe_cycles % (stale_limit + 1) == 0:
-                    _send_quick_stop(hw, stop.reason or "safe stop")    # in case it was lost
-            elif enabling:
-                cyc.cycle += 1
-                continue                # the table starts once the drives are enabled
-            elif not stopping and k + 1 >= motion_start:
-                cyc.phase = PHASES["motion"]
-            k += 1
-            cyc.cycle += 1
-
-    finally:
-        if pending is not None:   # the last cycle's row (real time): no checks, just the record
-            try:
-                finish(*pending, False, check=False)
-            except Exception:  # noqa: BLE001 - already leaving; the first error is the one
-                pass
-
-
-_PHASE_NAMES = {v: k for k, v in PHASES.items()}
-
-
-def _live_snapshot(live: Any, record: RunRecord, cyc: _Cycle, hw: Any, m: Any,
-                   period: float, late_limit: float) -> None:
-    """Every 64 cycles, after the row: what the live view shows (its thread formats it)."""
-    n = record.n
-    rows = record.data[max(0, n - 64): n]
-    e = pose_to_report(rows[:, _Q] - rows[:, _Q_D])
-    prev = live.snapshot.get("max_err")
-    err = np.nanmax(np.abs(e), axis=0) if np.isfinite(e).any() else np.zeros(6)
-    if prev is not None:
-        err = np.fmax(err, prev)
-    lat = rows[:, _LATE]
-    live.snapshot = {
-        "t": cyc.cycle * period, "cycle": cyc.cycle, "phase": _PHASE_NAMES.get(cyc.phase, "?"),
-        "max_err": err, "stale": int(live.snapshot.get("stale", 0))
-        + int(np.sum(rows[:, _MAX_AGE] > 0)),
-        "late": int(live.snapshot.get("late", 0)) + int(np.sum(lat > late_limit)),
-        "overruns": int(live.snapshot.get("overruns", 0))         # real time only (paced)
-        + (int(np.sum(rows[:, _CYCLE_S] > period)) if np.isfinite(lat).any() else 0),
-        "bus_load": hw.budget.fraction,
-        "drives": [cia402.state_name(int(w)).split()[-1].lower() for w in m.statuswords],
-    }
-
-
 _TORQUE_OFF_NAMES = frozenset(s.name for s in TORQUE_OFF_STATES)
 
 
@@ -726,51 +766,101 @@ def _all_stopped(statuswords: Any, alive: Any) -> bool:
     return True
 
 
-def _summary(cfg: "Config", opts: RunOptions, hw: Any, controller: Any, record: RunRecord,
-             stop: _StopRequest, events: list[dict[str, Any]], rt: RealtimeReport,
-             problems: list[str], cyc: _Cycle, final_states: dict[str, str | None],
+# ------------------------------------------------------------------------------------------------
+# The summary: statistics kept block by block while the run goes (record.RunRecord.on_block)
+
+
+class RunStats:
+    """run.json's figures, accumulated over the record's blocks of rows: memory and cost do not
+    grow with the run's length (percentiles from 1 us histograms: runtime.record.Distribution)."""
+
+    def __init__(self, cfg: "Config") -> None:
+        period = float(cfg["run"]["period_s"])
+        self.period = period
+        self.late_limit = float(cfg["run"]["late_fraction"]) * period
+        self.pose = PoseErrors()
+        self.legs = LegErrors()
+        self.timing = {name: Distribution() for name in (
+            "lateness_us", "compute_us", "tpdo_latency_us", "rpdo_send_us", "cycle_us")}
+        self.n = 0
+        self.evaluated = 0
+        self.fk_failures = 0
+        self.late = 0
+        self.overruns = 0
+        self.stale_cycles = 0
+        self.max_age = 0.0
+        self.bad_frame_cycles = 0
+        self.tx_error_cycles = 0
+        self.safe_stop_cycles = 0
+
+    def update(self, rows: np.ndarray) -> None:
+        n = rows.shape[0]
+        if n == 0:
+            return
+        self.n += n
+        win = rows[:, _WINDOW] == 1.0
+        if win.any():
+            w = rows[win]
+            self.pose.update(w[:, _Q] - w[:, _Q_D])
+            self.legs.update(w[:, _Y] - w[:, _Y_D])
+            self.evaluated += int(win.sum())
+        self.fk_failures += int(np.sum(rows[:, _FK_OK] == 0))
+        lat = rows[:, _LATE]
+        cyc = rows[:, _CYCLE_S]
+        t = self.timing
+        t["lateness_us"].update(lat)
+        t["compute_us"].update(rows[:, _COMPUTE])
+        t["tpdo_latency_us"].update(rows[:, _TPDO_LAT])
+        t["rpdo_send_us"].update(rows[:, _RPDO_SEND])
+        t["cycle_us"].update(cyc)
+        self.late += int(np.sum(lat > self.late_limit))
+        self.overruns += int(np.sum(cyc > self.period))
+        ages = np.nan_to_num(rows[:, _AGE], nan=0.0)
+        amax = ages.max(axis=1)
+        self.stale_cycles += int(np.sum(amax > 0))
+        self.max_age = max(self.max_age, float(amax.max()))
+        flags = np.nan_to_num(rows[:, _FLAGS], nan=0.0).astype(np.int64)
+        self.bad_frame_cycles += int(np.sum((flags & FLAG_BAD_FRAME) != 0))
+        self.tx_error_cycles += int(np.sum((flags & FLAG_TX_ERROR) != 0))
+        self.safe_stop_cycles += int(np.sum(rows[:, _PHASE] == Phase.SAFE_STOP))
+
+
+def _summary(cfg: "Config", opts: RunOptions, hw: Any, controller: Any, stats: RunStats,
+             record: RunRecord, stop: _StopRequest, loop: CycleLoop | None, rt: RealtimeReport,
+             problems: list[str], final_states: dict[str, str | None],
              injectors: list[tuple[str, Any]]) -> dict[str, Any]:
-    period = float(cfg["run"]["period_s"])
+    record.hand_over()                # the rows not yet in a complete block
+    period = stats.period
     n = record.n
-    mask = record.col("window") == 1.0
-    q_d = record.cols("q_d")
-    q = record.cols("q")
-    lat = record.col("lateness_s")
-    cyc_s = record.col("cycle_s")
-    late_limit = float(cfg["run"]["late_fraction"]) * period
     timing = {
         "period_s": period,
         "lockstep": opts.lockstep,
         "cycles": n,
-        "lateness_us": percentiles(lat, 1e6),
-        "compute_us": percentiles(record.col("compute_s"), 1e6),
-        "tpdo_latency_us": percentiles(record.col("tpdo_latency_s"), 1e6),
-        "rpdo_send_us": percentiles(record.col("rpdo_send_s"), 1e6),
-        "cycle_us": percentiles(cyc_s, 1e6),
-        "late_cycles": int(np.sum(lat > late_limit)) if not opts.lockstep else 0,
-        "late_limit_us": late_limit * 1e6,
-        "overruns": int(np.sum(cyc_s > period)) if not opts.lockstep else 0,
+        **{k: d.percentiles(1e6) for k, d in stats.timing.items()},
+        "late_cycles": stats.late if not opts.lockstep else 0,
+        "late_limit_us": stats.late_limit * 1e6,
+        "overruns": stats.overruns if not opts.lockstep else 0,
         # deadlines the pacer skipped after an overrun of more than a period (no SYNC was sent
         # for them, so they have no row and no lateness)
-        "skipped_deadlines": int(cyc.pacer.skipped) if cyc.pacer is not None else 0,
+        "skipped_deadlines": int(loop.pacing.skipped) if loop is not None else 0,
     }
-    ages = np.nan_to_num(record.cols("age"), nan=0.0)
-    flags = np.nan_to_num(record.col("flags"), nan=0.0).astype(np.int64)
-    syncs_in_loop = max(0, int(hw.cycle) - int(cyc.sync0)) if cyc.sync0 else 0
+    sync0 = loop.sync0 if loop is not None else 0
+    syncs_in_loop = max(0, int(hw.cycle) - int(sync0)) if loop is not None else 0
     safety = {
         "stale_cycles_limit": int(cfg["can"]["stale_cycles"]),
-        "cycles_with_stale_tpdo": int(np.sum(ages.max(axis=1) > 0)) if n else 0,
-        "max_tpdo_age": float(ages.max()) if n else None,
-        "cycles_with_bad_frames": int(np.sum((flags & FLAG_BAD_FRAME) != 0)),
-        "cycles_with_tx_errors": int(np.sum((flags & FLAG_TX_ERROR) != 0)),
-        "startup_syncs": int(cyc.sync0),
-        "cycles_in_safe_stop": int(np.sum(record.col("phase") == PHASES["safe_stop"])),
+        "cycles_with_stale_tpdo": stats.stale_cycles,
+        "max_tpdo_age": stats.max_age if n else None,
+        "cycles_with_bad_frames": stats.bad_frame_cycles,
+        "cycles_with_tx_errors": stats.tx_error_cycles,
+        "startup_syncs": int(sync0),
+        "cycles_in_safe_stop": stats.safe_stop_cycles,
         "syncs_in_loop": syncs_in_loop,
-        "rows_lost": syncs_in_loop - n if cyc.sync0 else 0,
+        "rows_lost": syncs_in_loop - n if loop is not None else 0,
         "final_drive_states": final_states,
         "drives_disabled": bool(final_states) and all(
             v in _TORQUE_OFF_NAMES for v in final_states.values()),
     }
+    evaluated = stats.evaluated
     return {
         "trajectory": opts.trajectory,
         "controller": opts.controller,
@@ -778,17 +868,16 @@ def _summary(cfg: "Config", opts: RunOptions, hw: Any, controller: Any, record: 
         "stop_reason": stop.reason,
         "fault": stop.fault,
         "safe_stop": stop.safe.as_dict() if stop.safe is not None else None,
-        "tracking_errors": tracking_errors(q_d, q, mask) if mask.any() else None,
-        "leg_tracking_errors": (leg_tracking_errors(record.cols("y_d"), record.cols("y"), mask)
-                                if mask.any() else None),
-        "evaluated_cycles": int(mask.sum()),
-        "fk_failures": int(np.sum(record.col("fk_ok") == 0)),
+        "tracking_errors": stats.pose.result() if evaluated else None,
+        "leg_tracking_errors": stats.legs.result() if evaluated else None,
+        "evaluated_cycles": evaluated,
+        "fk_failures": stats.fk_failures,
         "timing": timing,
         "safety": safety,
         "realtime": rt.items,
         "bus_load": hw.budget.fraction,
         "bus_counters": hw.counters,
-        "events": events,
+        "events": loop.events if loop is not None else [],
         "faults_injected": {side: jsonable_events(b.events) for side, b in injectors},
         "shutdown_problems": problems,
         "can_log": str(hw.log_path) if hw.log_path else None,
@@ -797,17 +886,42 @@ def _summary(cfg: "Config", opts: RunOptions, hw: Any, controller: Any, record: 
     }
 
 
-def _plots(record: RunRecord, out_dir: Path, period: float, title: str) -> None:
-    from stewart_hil.runtime.plots import plot_timing, plot_tracking
+def _parts(loop: CycleLoop, acc0: dict[str, float], acc1: dict[str, float]) -> dict[str, Any]:
+    """Mean wall time per cycle of each part of the loop (us), the loop's wall time and the
+    share of it no part accounts for (the loop's own bookkeeping)."""
+    n = max(loop.cycle, 1)
+    parts = dict(loop.parts)
+    rig = {k: acc1.get(k, 0.0) - acc0.get(k, 0.0) for k in acc1}
+    inside = rig.pop("_inside_master", 0.0)
+    parts["master"] = parts.pop("hw") - inside
+    parts.update(rig)
+    total = sum(parts.values())
+    return {"loop_wall_s": loop.wall_s,
+            "parts_us": {k: v / n * 1e6 for k, v in parts.items()},
+            "parts_total_us": total / n * 1e6,
+            "overhead_ratio": loop.wall_s / total if total > 0 else None}
 
-    t = record.col("t")
-    if record.n == 0:
+
+#: the plots show at most this many points per series (a long run is decimated)
+PLOT_POINTS = 20000
+
+
+def _plots(out_dir: Path, period: float, title: str) -> None:
+    """tracking.png and timing.png from run.bin (decimated for long runs)."""
+    from stewart_hil.runtime.plots import plot_timing, plot_tracking
+    from stewart_hil.runtime.record import read_rows
+
+    cols, rows = read_rows(out_dir, mmap=True)
+    if rows.shape[0] == 0:
         return
-    plot_tracking(out_dir / "tracking.png", t, record.cols("q_d"), record.cols("q"), title)
+    step = max(1, rows.shape[0] // PLOT_POINTS)
+    r = np.asarray(rows[::step])
+    del rows
+    t = r[:, _T]
+    plot_tracking(out_dir / "tracking.png", t, r[:, _Q_D], r[:, _Q], title)
     plot_timing(out_dir / "timing.png", t, {
-        "lateness": record.col("lateness_s"), "compute": record.col("compute_s"),
-        "SYNC->last TPDO": record.col("tpdo_latency_s"), "cycle": record.col("cycle_s")},
-        period)
+        "lateness": r[:, _LATE], "compute": r[:, _COMPUTE],
+        "SYNC->last TPDO": r[:, _TPDO_LAT], "cycle": r[:, _CYCLE_S]}, period)
 
 
 def print_summary(summary: dict[str, Any], echo: Callable[[str], None] = print) -> None:
@@ -843,6 +957,9 @@ def print_summary(summary: dict[str, Any], echo: Callable[[str], None] = print) 
              + ("disabled" if sf.get("drives_disabled") else
                 "NOT confirmed disabled: " + ", ".join(f"{k} {v}" for k, v in states.items())))
     echo(f"bus load: {summary.get('bus_load', 0) * 100:.1f} % of the period")
+    rec = summary.get("record") or {}
+    if rec and not rec.get("csv"):
+        echo("record: run.bin (run.csv not written for a run this long: stewart-hil export DIR)")
 
 
 def _fmt(v: Any) -> str:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import ctypes
 import ctypes.util
 import gc
+import math
 import os
 import sys
 import time
@@ -46,6 +47,81 @@ class Pacer:
                 break
         self.k += 1
         return deadline, now - deadline
+
+
+class RealtimePacing:
+    """How a real-time run meets time: SYNC at absolute deadlines (:class:`Pacer`), TPDOs waited
+    for at most ``tpdo_wait_s`` after the SYNC, a cycle's FK, checks and record row finished
+    inside the next cycle's TPDO wait (``defer_rows``: the critical path is SYNC -> TPDOs -> law
+    -> RPDOs)."""
+
+    realtime = True
+    defer_rows = True
+
+    def __init__(self, period: float, spin: float, tpdo_wait_s: float) -> None:
+        self.pacer = Pacer(period, spin)
+        self.tpdo_wait_s = float(tpdo_wait_s)
+
+    @property
+    def skipped(self) -> int:
+        return self.pacer.skipped
+
+    def start(self) -> None:
+        self.pacer.start()
+
+    def wait(self) -> float:
+        """Until this cycle's deadline; returns the lateness of the wake-up (s)."""
+        return self.pacer.wait()[1]
+
+    def wait_tpdos(self, hw: Any, t_sync: float, expect: int | None) -> bool:
+        """This SYNC's TPDOs, until the wait's limit (counted from the SYNC)."""
+        return bool(hw.wait_tpdos(max(0.0, self.tpdo_wait_s - (time.perf_counter() - t_sync))))
+
+
+class LockstepPacing:
+    """How a lockstep run meets time: the next SYNC as soon as a cycle is done, every TPDO of a
+    SYNC before the law runs, the record row in the same cycle. On an in-process bus whose rig
+    answers inside ``send()`` (``hw.synchronous``) nothing waits at all: a TPDO that is not in
+    after the SYNC is missing. Otherwise (another process, a fault injector that delays frames
+    in wall time) wait ``first_s`` for the first TPDO of the cycle, then as long as TPDOs keep
+    coming at most ``gap_s`` apart (a missing TPDO costs one gap, not a timeout); with
+    ``expect`` (legs known silent) return once that many are in."""
+
+    realtime = False
+    defer_rows = False
+    skipped = 0
+
+    def __init__(self, first_s: float, gap_s: float) -> None:
+        self.first_s = float(first_s)
+        self.gap_s = float(gap_s)
+
+    def start(self) -> None:
+        pass
+
+    def wait(self) -> float:
+        return math.nan
+
+    def wait_tpdos(self, hw: Any, t_sync: float, expect: int | None) -> bool:
+        """True when every synchronous TPDO of this cycle is in."""
+        if hw.synchronous:
+            return bool(hw.wait_tpdos(0.0))
+        slice_s = min(self.gap_s, 0.002)
+        if hw.wait_tpdos(slice_s):          # the usual case: all in within the first slice
+            return True
+        perf = time.perf_counter
+        seen = hw.fresh_tpdos
+        last = perf()
+        while True:
+            if expect is not None and seen >= expect:
+                return False                # every leg that still answers is in
+            if hw.wait_tpdos(slice_s):
+                return True
+            now = perf()
+            n = hw.fresh_tpdos
+            if n != seen:
+                seen, last = n, now
+            elif (seen > 0 and now - last >= self.gap_s) or now - t_sync >= self.first_s:
+                return False
 
 
 @dataclass

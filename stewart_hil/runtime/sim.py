@@ -1,4 +1,4 @@
-"""The embedded default: the virtual rig in this process on python-can's ``virtual`` bus.
+"""The embedded default: the virtual rig in this process on the ``inprocess`` bus.
 
 The rig is the same code as the ``stewart-hil rig`` process: emulated CiA 402 drives on the
 MuJoCo plant, reached only through CAN frames; nothing here shortcuts the protocol."""
@@ -19,8 +19,9 @@ def virtual_channel() -> str:
 
 
 def sim_config(cfg: "Config", channel: str | None = None) -> "Config":
-    """``cfg`` with the CAN link set to a private ``virtual`` channel."""
-    return cfg.with_overrides(["can.interface=virtual",
+    """``cfg`` with the CAN link set to a private ``inprocess`` channel (the rig handles every
+    frame inside the master's ``send()``: stewart_hil.transport.inproc)."""
+    return cfg.with_overrides(["can.interface=inprocess",
                                f"can.channel={channel or virtual_channel()}"])
 
 
@@ -34,11 +35,11 @@ def simulate(cfg: "Config", opts: RunOptions, *, echo: Callable[[str], None] = p
 
     cfg = sim_config(cfg)
     channel = cfg["can"]["channel"]
-    with can.Bus(interface="virtual", channel=channel) as rig_bus, \
-            can.Bus(interface="virtual", channel=channel) as master_bus:
+    with can.Bus(interface="inprocess", channel=channel) as rig_bus, \
+            can.Bus(interface="inprocess", channel=channel) as master_bus:
         rb = bus_wrap(rig_bus, "rig") if bus_wrap else rig_bus
         mb = bus_wrap(master_bus, "master") if bus_wrap else master_bus
         with Rig(cfg, rb, lockstep=opts.lockstep) as rig:
             if rig_hook is not None:
                 rig_hook(rig)
-            return run(cfg, opts, bus=mb, echo=echo)
+            return run(cfg, opts, bus=mb, echo=echo, accounts=rig.accounts)
