@@ -135,3 +135,33 @@ def test_any_value_gives_config_or_one_line_error(tmp_path, key, value):
     v = cfg.get(key)
     if isinstance(v, float):
         assert math.isfinite(v)
+
+
+def test_config_dir_lookup_order(tmp_path):
+    """$STEWART_HIL_CONFIG_DIR, then the package's _config/ (a wheel), then the checkout's config/
+    (an editable install): docs/install.md."""
+    from stewart_hil.config.loader import _config_dir
+
+    checkout = tmp_path / "checkout"
+    package = checkout / "stewart_hil"
+    package.mkdir(parents=True)
+    (checkout / "config").mkdir()
+    assert _config_dir(None, package) == package / "_config"      # not a checkout yet
+    (checkout / "pyproject.toml").write_text("")
+    assert _config_dir(None, package) == checkout / "config"
+    assert _config_dir("", package) == checkout / "config"        # empty: not set
+    (package / "_config").mkdir()
+    assert _config_dir(None, package) == checkout / "config"      # an empty _config/ is no copy
+    (package / "_config" / "can.yaml").write_text("can: {}\n")
+    assert _config_dir(None, package) == package / "_config"
+    assert _config_dir(str(tmp_path / "mine"), package) == tmp_path / "mine"
+
+
+def test_a_config_dir_without_defaults_is_one_line_naming_it(tmp_path, monkeypatch):
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    monkeypatch.setenv("STEWART_HIL_CONFIG_DIR", str(empty))
+    assert _err() == (f"{empty}: no default configuration files (*.yaml) found "
+                      f"(from STEWART_HIL_CONFIG_DIR)")
+    monkeypatch.delenv("STEWART_HIL_CONFIG_DIR")
+    assert _err(root=empty) == f"{empty}: no default configuration files (*.yaml) found"

@@ -30,12 +30,36 @@ MAX_DEPTH = 32
 MAX_FILE_BYTES = 4 * 1024 * 1024
 
 
+CONFIG_DIR_ENV = "STEWART_HIL_CONFIG_DIR"
+
+
 def config_dir() -> Path:
-    """The directory of the default configuration (``STEWART_HIL_CONFIG_DIR`` overrides)."""
-    env = os.environ.get("STEWART_HIL_CONFIG_DIR")
+    """The directory of the default configuration: the first of
+
+    1. ``$STEWART_HIL_CONFIG_DIR``, when set and not empty (used as it is, even if it is wrong:
+       loading it then names it);
+    2. ``stewart_hil/_config/`` inside the installed package, when it holds ``*.yaml``: a wheel
+       ships the repository's ``config/`` there (``pyproject.toml``, package data);
+    3. ``config/`` of the source checkout the package is imported from (an editable install, or
+       the checkout on ``sys.path``), so that edits there take effect at once.
+
+    When neither 2 nor 3 exists, 2 is returned and loading names it. docs/install.md,
+    "Where the configuration comes from".
+    """
+    return _config_dir(os.environ.get(CONFIG_DIR_ENV), Path(__file__).resolve().parents[1])
+
+
+def _config_dir(env: str | None, package: Path) -> Path:
+    """:func:`config_dir` for the environment value ``env`` and the package directory."""
     if env:
         return Path(env)
-    return Path(__file__).resolve().parents[2] / "config"
+    packaged = package / "_config"
+    if any(packaged.glob("*.yaml")):
+        return packaged
+    checkout = package.parent
+    if (checkout / "pyproject.toml").is_file() and (checkout / "config").is_dir():
+        return checkout / "config"
+    return packaged
 
 
 # --------------------------------------------------------------------------------------------
@@ -445,7 +469,9 @@ def _load_defaults(root: Path) -> tuple[dict[str, Any], dict[str, str]]:
     sources: dict[str, str] = {}
     files = sorted(root.glob("*.yaml"))
     if not files:
-        raise ConfigError(str(root), "", "no default configuration files found")
+        env = os.environ.get(CONFIG_DIR_ENV)
+        how = f" (from {CONFIG_DIR_ENV})" if env and Path(env) == root else ""
+        raise ConfigError(str(root), "", f"no default configuration files (*.yaml) found{how}")
     for f in files:
         label = _label(f, root)
         tree = load_yaml_file(f, label)
