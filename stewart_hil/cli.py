@@ -12,6 +12,7 @@ import sys
 from typing import Callable, Sequence
 
 from stewart_hil.errors import StewartError
+from stewart_hil.extras import RIG_MODULES, require_rig, rig_missing
 
 Handler = Callable[[argparse.Namespace], int]
 
@@ -46,7 +47,8 @@ def load(args: argparse.Namespace):  # -> Config
 
 
 def cmd_model_check(args: argparse.Namespace) -> int:
-    """Print the home pose, leg lengths and the plant's speed: a quick health check."""
+    """Print the configuration directory in use, the home pose, leg lengths and the plant's
+    speed: a quick health check."""
     import numpy as np
 
     from stewart_hil.model import Model, inverse_kinematics, joint_space_terms
@@ -55,6 +57,7 @@ def cmd_model_check(args: argparse.Namespace) -> int:
     model = Model.from_config(cfg)
     ik = inverse_kinematics(model, np.zeros(6))
     terms = joint_space_terms(model, np.zeros(6), np.zeros(6))
+    print(f"configuration    {cfg.root}")
     print(f"home height      {model.home_height:.4f} m")
     print("leg lengths      " + " ".join(f"{v:.4f}" for v in ik.lengths) + " m")
     print("static leg load  " + " ".join(f"{v:.1f}" for v in terms.G1) + " N")
@@ -79,9 +82,10 @@ def cmd_model_check(args: argparse.Namespace) -> int:
 
 
 def cmd_rig(args: argparse.Namespace) -> int:
+    cfg = load(args)
+    require_rig()
     from drives.rig import run_rig
 
-    cfg = load(args)
     _check_eds(cfg)       # a malformed EDS is one line, before any bus is opened
     return run_rig(cfg, cfg["can"]["interface"], cfg["can"]["channel"],
                    single_cylinder=args.single_cylinder, lockstep=args.lockstep) or 0
@@ -171,6 +175,7 @@ def cmd_sim(args: argparse.Namespace) -> int:
     args.set = list(args.set) + ["can.commissioning=write"]
     cfg = load(args)
     opts = _run_opts(args, lockstep_default=True)
+    require_rig()
     _check_eds(cfg)
     bus_wrap, rig_hook, wrappers = _sim_faults(cfg, args, opts)
     try:
@@ -195,6 +200,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     from stewart_hil.trajectory import load_trajectory
 
     cfg = load(args)
+    require_rig()
     ctrls = tuple(c.strip() for c in args.controllers.split(",")) if args.controllers \
         else CONTROLLERS
     mots = tuple(m.strip() for m in args.motions.split(",")) if args.motions else MOTIONS
@@ -293,7 +299,8 @@ def _setup_identify(p: argparse.ArgumentParser) -> None:
 _register("identify-friction",
           "identify the cylinder friction law on the single-cylinder rig (paper 4.1)",
           _setup_identify, "stewart_hil.identify.cli:cmd_identify_friction")
-_register("model-check", "print the home pose, leg lengths, static loads and plant speed",
+_register("model-check", "print the configuration directory, the home pose, leg lengths, "
+          "static loads and plant speed",
           _setup_none, "stewart_hil.cli:cmd_model_check")
 _register("rig", "run the virtual rig: six emulated CiA 402 drives on the plant",
           _setup_rig, "stewart_hil.cli:cmd_rig")
@@ -364,6 +371,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(_resolve(args._target)(args) or 0)
     except StewartError as exc:
         print(f"stewart-hil {args.command}: {exc}", file=sys.stderr)
+        return 2
+    except ModuleNotFoundError as exc:  # a path to the rig that require_rig() does not guard
+        if exc.name not in RIG_MODULES:
+            raise
+        print(f"stewart-hil {args.command}: {rig_missing(exc.name)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"stewart-hil {args.command}: interrupted", file=sys.stderr)

@@ -99,6 +99,10 @@ def cmd_identify_friction(args: argparse.Namespace) -> int:
         return 0
     out = Path(args.out) if getattr(args, "out", None) else None
     in_process = cfg["can"]["interface"] == "virtual"
+    if in_process and not getattr(args, "analyse", None):
+        from stewart_hil.extras import require_rig
+
+        require_rig()          # the in-process rig: one line without the [rig] extra
     if getattr(args, "cylinders", None):
         return _identify_cylinders(args, cfg, out, in_process, console)
     if getattr(args, "analyse", None):
