@@ -2,8 +2,9 @@
 
 The controller side (``run``, ``drives``, ``model-check``, identification on real drives) imports
 only the base dependencies. The virtual rig (``drives.plant``, and through it ``sim``, ``rig``,
-``compare`` and ``identify-friction`` in process: ``inprocess``/``virtual``) also needs MuJoCo; without it
-those commands end with one line saying how to install it, never an ImportError traceback.
+``compare`` and ``identify-friction`` in process: ``inprocess``/``virtual``) also needs
+MuJoCo; without it those commands end with one line saying how to install it, never an
+ImportError traceback.
 """
 
 from __future__ import annotations
