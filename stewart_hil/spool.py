@@ -99,6 +99,10 @@ class Spool:
         """Byte offset of record ``index`` (a running count) in :attr:`buf`."""
         return HEADER_BYTES + (index % self.capacity) * self.record_size
 
+    def room(self) -> int:
+        """Records that can be reserved now without waiting for the writer."""
+        return self.capacity - (self.count - int(self._hdr[_R]))
+
     def reserve(self) -> int:
         """The next record's running index; its bytes are ``buf[offset(i):offset(i)+size]``,
         free to fill until it is published."""

@@ -34,7 +34,7 @@ from numpy.typing import ArrayLike, NDArray
 from drives.cia402.drive import Drive
 from drives.cia402.od import load_dictionary
 from stewart_hil import cia402
-from stewart_hil.units import Scaling
+from stewart_hil.units import INT32_MAX, Scaling
 
 if TYPE_CHECKING:
     from stewart_hil.config.loader import Config
@@ -90,6 +90,8 @@ class Rig:
                 plant = PlatformPlant(cfg)
         self.plant = plant
         self.scaling = Scaling.from_config(cfg)
+        self._l0 = float(self.scaling.length_at_zero_m)
+        self._mpc = float(self.scaling.metres_per_count)
         self.velocity_noise = float(cfg["rig"]["velocity_noise_mps"])
         self._rng = np.random.default_rng(int(cfg["rig"]["seed"]))
         self._clock = clock
@@ -207,13 +209,15 @@ class Rig:
 
     def _sample(self) -> tuple[list[int], list[int]]:
         """Every leg's encoder now: position counts and velocity counts/s (with the rig's
-        seeded velocity noise)."""
-        sc = self.scaling
-        counts = sc.length_to_counts(self.plant.leg_lengths()).tolist()
+        seeded velocity noise). Scaling.length_to_counts / velocity_to_counts_per_s per value
+        (floor, and round half to even as np.rint; clipped to INTEGER32)."""
+        l0, mpc, hi = self._l0, self._mpc, INT32_MAX
+        counts = [max(-hi, min(hi, math.floor((x - l0) / mpc)))
+                  for x in self.plant.leg_lengths().tolist()]
         v = self.plant.leg_velocities()
         if self.velocity_noise > 0.0:
             v = v + self.velocity_noise * self._rng.standard_normal(len(self.drives))
-        return counts, sc.velocity_to_counts_per_s(v).tolist()
+        return counts, [max(-hi, min(hi, round(x / mpc))) for x in v.tolist()]
 
     def dispatch(self, msg: can.Message) -> None:
         """Handle one received frame (the receive thread calls this; tests may too)."""

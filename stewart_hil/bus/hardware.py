@@ -25,6 +25,7 @@ import collections
 import contextlib
 import enum
 import logging
+import math
 import sys
 import threading
 import time
@@ -50,7 +51,7 @@ from stewart_hil.bus.pdo import (
 )
 from stewart_hil.bus.trace import Recorder
 from stewart_hil.errors import CommsError
-from stewart_hil.units import Scaling
+from stewart_hil.units import INT16_MAX, Scaling
 
 if TYPE_CHECKING:
     from stewart_hil.config.loader import Config
@@ -154,6 +155,10 @@ class DriveInterface:
                           for spec in self.layout.sync_tpdos
                           if spec.maps(cia402.OD_POSITION_ACTUAL)]
         self._nan = np.full(self.n, np.nan)
+        self._nan.setflags(write=False)
+        self._l0 = float(self.scaling.length_at_zero_m)
+        self._mpc = float(self.scaling.metres_per_count)
+        self._fpp = float(self.scaling.force_per_permille)
         self._pos_all_seen = False
         vals = self._rx.values
         self._sw_tab = vals.get(cia402.OD_STATUSWORD)
@@ -384,7 +389,8 @@ class DriveInterface:
             link.pump(0.0)  # late frames of the last cycle keep that cycle's stamp
         self._cycle += 1
         self._fresh = 0
-        self._all_in.clear()
+        if not link.cyclic:
+            self._all_in.clear()
         link.send(SYNC_COB_ID, b"")
         if link.synchronous:
             link.pump(0.0)  # in-process peers answered inside send(): every TPDO is here now
@@ -424,7 +430,7 @@ class DriveInterface:
             ages = np.array([cycle - min(stamp[c] for c in cobs)
                              for cobs in self._rx.leg_sync_cobs], dtype=np.int64)
         sc = self.scaling
-        lengths = sc.counts_to_length(self._pos)
+        lengths = self._l0 + np.array(self._pos, dtype=float) * self._mpc  # counts_to_length
         if not self._pos_all_seen:
             never = np.array([stamp[c] < 0 for c in self._pos_cobs])
             self._pos_all_seen = not never.any()
@@ -442,13 +448,13 @@ class DriveInterface:
                 got.append(q.popleft())
             events = tuple(got)
         vel, trq = self._vel_tab, self._trq_tab
+        nan = self._nan            # read-only: objects the layout does not map
         return Measurement(
             cycle=cycle,
             lengths_m=lengths,
-            velocities_mps=sc.counts_per_s_to_velocity(vel) if vel is not None
-            else self._nan.copy(),
-            torques_nm=sc.permille_to_torque(trq) if trq is not None else self._nan.copy(),
-            forces_n=sc.permille_to_force(trq) if trq is not None else self._nan.copy(),
+            velocities_mps=sc.counts_per_s_to_velocity(vel) if vel is not None else nan,
+            torques_nm=sc.permille_to_torque(trq) if trq is not None else nan,
+            forces_n=sc.permille_to_force(trq) if trq is not None else nan,
             statuswords=np.array(sw_list, dtype=np.int64),
             age_cycles=ages,
             stale=ages > self._stale_cycles,
@@ -468,7 +474,7 @@ class DriveInterface:
             raise ValueError(f"write() expects {self.n} leg forces, got shape {f.shape}")
         tq = self._cmd[cia402.OD_TARGET_TORQUE]
         ok = False
-        if not np.isfinite(f).all():
+        if not math.isfinite(float(f.sum())) and not np.isfinite(f).all():
             bad = [int(i) + 1 for i in np.flatnonzero(~np.isfinite(f))]
             msg = f"non-finite force command on leg(s) {bad}: zero torque sent instead"
             self._events.append(BusEvent("command", 0, None, 0, self._cycle, msg))
@@ -476,13 +482,16 @@ class DriveInterface:
             if self._state is Lifecycle.ACTIVE:
                 self._latch_fault(msg, quick_stop=True)
         elif self._state is Lifecycle.ACTIVE:
-            tq[:] = self.scaling.force_to_permille(f).tolist()
+            # Scaling.force_to_permille, per value: round half to even like np.rint, clipped
+            fpp = self._fpp
+            tq[:] = [max(-INT16_MAX, min(INT16_MAX, round(v / fpp))) for v in f.tolist()]
             ok = True
         else:
             tq[:] = [0] * self.n
         send = link.send
-        for p in self._sync_packers:
-            send(p.cob_id, p.data())
+        with link.burst():
+            for p in self._sync_packers:
+                send(p.cob_id, p.data())
         if self._enabling:
             self._step_enable()
         return ok
@@ -583,8 +592,8 @@ class DriveInterface:
             if stamp[cob] != self._cycle:
                 stamp[cob] = self._cycle
                 self._fresh += 1
-                if self._fresh == self._expected:
-                    self._all_in.set()
+                if self._fresh == self._expected and not self.link.cyclic:  # type: ignore
+                    self._all_in.set()      # service mode: wait_tpdos waits on the event
 
         return on_tpdo
 

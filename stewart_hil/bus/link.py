@@ -29,6 +29,7 @@ Every outgoing frame, canopen's included (``Network.send_message`` is overridden
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import threading
 import time
@@ -148,6 +149,12 @@ class CanLink:
                 return False
             self.counters.tx += 1
         return True
+
+    def burst(self) -> "contextlib.AbstractContextManager[None]":
+        """A block of hot-path sends the bus may deliver together (an in-process bus: one
+        handler call for a cycle's RPDOs); any other bus sends each at once."""
+        b = getattr(self.bus, "burst", None)
+        return b() if callable(b) else contextlib.nullcontext()
 
     def send_checked(self, can_id: int, data: bytes, remote: bool = False) -> None:
         """Send for the service paths (canopen, NMT): errors are raised as ``can.CanError``."""

@@ -40,6 +40,7 @@ from numpy.typing import NDArray
 
 from stewart_hil import cia402
 from stewart_hil.bus.pdo import SYNC_COB_ID, PdoLayout
+from stewart_hil.spool import HEADER_BYTES
 from stewart_hil.units import Scaling
 
 if TYPE_CHECKING:
@@ -184,17 +185,30 @@ class Recorder:
             return
         with self._lock:
             sp = self._spool
-            buf, pack_into, pack = sp.buf, SPOOL.pack_into, _pack_args
-            reserve, offset = sp.reserve, sp.offset
+            buf, pack_into, pack, size = sp.buf, SPOOL.pack_into, _pack_args, SPOOL.size
             try:
                 while q:
-                    item = q.popleft()
-                    if type(item) is tuple:
-                        ts, cid, data, rx = item
-                        pack_into(buf, offset(reserve()), ts, cid, len(data),
-                                  SPOOL_RX if rx else 0, data)
-                    else:
-                        pack_into(buf, offset(reserve()), *pack(item))
+                    # the ring's free room once, then plain arithmetic per frame
+                    n = min(len(q), sp.room())
+                    if n == 0:
+                        sp.reserve()            # full: waits for the writer (or writes itself)
+                        sp.count -= 1
+                        continue
+                    i = sp.count
+                    cap, base = sp.capacity, HEADER_BYTES
+                    try:
+                        for _ in range(n):
+                            item = q.popleft()
+                            o = base + (i % cap) * size
+                            if type(item) is tuple:
+                                ts, cid, data, rx = item
+                                pack_into(buf, o, ts, cid, len(data), SPOOL_RX if rx else 0,
+                                          data)
+                            else:
+                                pack_into(buf, o, *pack(item))
+                            i += 1
+                    finally:
+                        sp.count = i
             except (struct.error, TypeError, ValueError) as exc:   # a frame that cannot be
                 self._error = self._error or exc                    # packed: report at close
                 logger.error("CAN log %s: %s", self.path, exc)

@@ -16,6 +16,7 @@ from stewart_hil.model.dynamics import (
 from stewart_hil.model.geometry import Model
 from stewart_hil.model.kinematics import (
     FKResult,
+    ForwardKinematicsTracker,
     angular_velocity_matrix,
     forward_kinematics,
     inverse_kinematics,
@@ -26,7 +27,7 @@ from stewart_hil.model.kinematics import (
 )
 
 __all__ = [
-    "FKResult", "Model", "angular_velocity_matrix", "coriolis_matrix", "forward_kinematics",
-    "gravity_vector", "inverse_kinematics", "jacobian", "jacobian_dot", "joint_space_terms",
+    "FKResult", "ForwardKinematicsTracker", "Model", "angular_velocity_matrix",
+    "coriolis_matrix", "forward_kinematics", "gravity_vector", "inverse_kinematics", "jacobian", "jacobian_dot", "joint_space_terms",
     "leg_lengths", "mass_matrix", "rotation", "task_space_terms",
 ]

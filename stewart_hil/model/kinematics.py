@@ -201,6 +201,75 @@ def forward_kinematics(model: Model, lengths: F64, q0: F64 | None = None, *, tol
     return FKResult(q, False, FK_NOT_CONVERGED, max_iter, res)
 
 
+class ForwardKinematicsTracker:
+    """Forward kinematics of a pose that moves little between calls (the measured pose of a
+    control loop, one call per cycle), cheaper than :func:`forward_kinematics` from the last
+    pose and converged to the same tolerance.
+
+    Each call starts from the linear extrapolation of the last two solutions (a smooth motion's
+    next pose to within its acceleration times T^2) and takes chord Newton steps with the
+    inverse Jacobian of a recent solution: one length evaluation and one 6 x 6 matrix-vector
+    product a step, the Jacobian evaluated and inverted again only when a step does not shrink
+    the residual by ``refresh_ratio`` (or none is known). When that does not converge within
+    ``max_iter`` steps, the call is :func:`forward_kinematics` from the last solution (full
+    Newton, its failure codes); a failed call leaves the history as it was."""
+
+    def __init__(self, model: Model, q0: F64, *, tol: float = 1e-10, max_iter: int = 8,
+                 max_step: float = 0.2, workspace: float = 1.0,
+                 refresh_ratio: float = 1e-3) -> None:
+        self.model = model
+        self.tol = float(tol)
+        self.max_iter = int(max_iter)
+        self.max_step = float(max_step)
+        self.workspace = float(workspace)
+        self.refresh_ratio = float(refresh_ratio)
+        self.q1 = np.array(q0, dtype=float)          # the last solution ...
+        self.q0: F64 | None = None                   # ... and the one before it
+        self._jinv: F64 | None = None
+        #: Jacobian evaluations so far (a measure of the tracker's cost)
+        self.jacobians = 0
+
+    def solve(self, lengths: F64) -> FKResult:
+        """The pose of the measured ``lengths`` (m), as :func:`forward_kinematics`."""
+        lengths = np.asarray(lengths, dtype=float)
+        if lengths.shape != (6,) or not math.isfinite(float(lengths.sum())):
+            return FKResult(self.q1.copy(), False, FK_BAD_INPUT, 0, float("inf"))
+        model, tol = self.model, self.tol
+        q = self.q1 if self.q0 is None else 2.0 * self.q1 - self.q0
+        prev = float("inf")
+        for it in range(1, self.max_iter + 1):
+            cur, legs, rt, _ = _ik_single(model, q)
+            r = cur - lengths
+            res = float(np.abs(r).max())
+            if res < tol:
+                self.q0, self.q1 = self.q1, q
+                return FKResult(q, True, FK_OK, it - 1, res)
+            if self._jinv is None or res > self.refresh_ratio * prev:
+                self.jacobians += 1
+                try:
+                    self._jinv = np.linalg.inv(_jacobian_single(q, cur, legs, rt))
+                except np.linalg.LinAlgError:
+                    self._jinv = None
+                    break
+            dq = self._jinv @ r
+            step = float(np.abs(dq).max())
+            if not math.isfinite(step):
+                self._jinv = None
+                break
+            if step > self.max_step:
+                dq *= self.max_step / step
+            q = q - dq
+            if float(np.abs(q).max()) > self.workspace:
+                break
+            prev = res
+        fk = forward_kinematics(model, lengths, self.q1, tol=tol, max_iter=self.max_iter,
+                                max_step=self.max_step, workspace=self.workspace)
+        if fk.ok:
+            self.q0, self.q1 = self.q1, fk.q
+            self._jinv = None
+        return fk
+
+
 # ---------------------------------------------------------------------------------------------
 # Single-pose fast path (the control cycle evaluates one pose: avoid batched einsum overhead).
 

@@ -366,7 +366,7 @@ class CycleLoop:
                  table: Any, record: RunRecord, stop: _StopRequest,
                  pacing: RealtimePacing | LockstepPacing, q0: np.ndarray, y0: np.ndarray,
                  echo: Callable[[str], None]) -> None:
-        from stewart_hil.model import forward_kinematics
+        from stewart_hil.model import ForwardKinematicsTracker
 
         self.cfg = cfg
         self.opts = opts
@@ -377,7 +377,8 @@ class CycleLoop:
         self.stop = stop
         self.pacing = pacing
         self.echo = echo
-        self._fk = forward_kinematics
+        #: the measured pose, cycle after cycle (warm, chord Newton: model.kinematics)
+        self._fk = ForwardKinematicsTracker(model, q0, tol=1e-10, max_iter=8)
         self.period = float(cfg["run"]["period_s"])
         self.table = table
         self.n_cycles = len(table) if opts.max_cycles is None else min(len(table),
@@ -399,7 +400,6 @@ class CycleLoop:
         self._law = controller.record()           # views of the law's arrays (updated in place)
         self._per_leg = len(hw.layout.sync_tpdos)
         self._zeros = np.zeros(N_LEGS)
-        self._q_prev = q0.copy()
         # -- state --
         self.phase = Phase.ENABLE if self.enabled else Phase.START
         self.moving = not self.enabled            # the drives enabled (or a dry run began)
@@ -590,9 +590,7 @@ class CycleLoop:
         perf = time.perf_counter
         t0 = perf()
         y = m.lengths_m
-        fk = self._fk(self.model, y, self._q_prev, tol=1e-10, max_iter=8)
-        if fk.ok:
-            self._q_prev = fk.q
+        fk = self._fk.solve(y)
         t1 = perf()
         ages = m.age_cycles
         max_age = int(ages.max())

@@ -34,14 +34,17 @@ It is not a CAN bus either: no arbitration, no bit timing, no error frames, unbo
 from __future__ import annotations
 
 import collections
+import contextlib
 import threading
 import time
-from typing import Any, Callable
+from typing import Any, Callable, Iterator
 
 from can import BusABC, CanInitializationError, CanOperationError, Message
 from can.typechecking import CanFilters
 
 INTERFACE = "inprocess"
+_time = time.time
+_get_ident = threading.get_ident
 
 Handler = Callable[[], None]
 
@@ -55,6 +58,15 @@ class _Hub:
         self.idle = threading.Condition(self.lock)   # signalled when a dispatch ends
         self.members: list[InProcessBus] = []
         self.dispatcher: int | None = None           # thread id of the running dispatch loop
+        self.waiters = 0                             # plain senders waiting for it to end
+        #: the members that have a handler (rebuilt with every change of membership/handler)
+        self.handled: tuple[InProcessBus, ...] = ()
+
+    def refresh(self) -> None:
+        """Recompute each member's peers and the handled members (called with the lock)."""
+        for m in self.members:
+            m._peers = tuple(p for p in self.members if p is not m)
+        self.handled = tuple(m for m in self.members if m._handler is not None)
 
 
 _hubs: dict[str, _Hub] = {}
@@ -73,6 +85,7 @@ def _leave(hub: _Hub, bus: "InProcessBus") -> None:
     with _hubs_lock, hub.lock:
         if bus in hub.members:
             hub.members.remove(bus)
+            hub.refresh()
         if not hub.members and _hubs.get(hub.name) is hub:
             del _hubs[hub.name]
 
@@ -89,14 +102,17 @@ class InProcessBus(BusABC):
         self._own = bool(receive_own_messages)
         self._queue: collections.deque[Message] = collections.deque()
         self._handler: Handler | None = None
+        self._peers: tuple[InProcessBus, ...] = ()
+        self._holding = False
         self._waiting = 0
         self._closed = False
         hub = self._hub = _hub(self.channel)
         self._ready = threading.Condition(hub.lock)
         with hub.lock:
             hub.members.append(self)
-        #: frames sent / received through this bus
-        self.stats = {"sent": 0, "received": 0}
+            hub.refresh()
+        #: frames sent through this bus
+        self.stats = {"sent": 0}
         super().__init__(channel=self.channel, can_filters=can_filters, **kwargs)
 
     # -- the in-process extras -------------------------------------------------------------
@@ -108,7 +124,40 @@ class InProcessBus(BusABC):
         is in effect (a wrapper that cannot pass frames on at once returns False instead)."""
         with self._hub.lock:
             self._handler = handler
+            self._hub.refresh()
         return True
+
+    @contextlib.contextmanager
+    def burst(self) -> Iterator[None]:
+        """Frames this bus sends inside the block are queued and handed to the handlers
+        together when it ends (one handler call for a cycle's RPDOs instead of one per frame);
+        ``send()`` of the last frame of a burst returns before they are handled, the block's
+        end after."""
+        if self._holding:
+            yield
+            return
+        self._holding = True
+        try:
+            yield
+        finally:
+            self._holding = False
+            hub = self._hub
+            with hub.lock:
+                pending = any(m._queue for m in hub.handled)
+                d = hub.dispatcher
+                if not pending:
+                    return
+                if d is not None:
+                    if d != _get_ident() and self._handler is None:
+                        hub.waiters += 1
+                        try:
+                            while hub.dispatcher is not None:
+                                hub.idle.wait()
+                        finally:
+                            hub.waiters -= 1
+                    return
+                hub.dispatcher = _get_ident()
+            self._dispatch(hub)
 
     @property
     def synchronous(self) -> bool:
@@ -124,62 +173,85 @@ class InProcessBus(BusABC):
         if self._closed:
             raise CanOperationError(f"{INTERFACE}: send on a bus that is shut down")
         hub = self._hub
-        msg.timestamp = time.time()
+        msg.timestamp = _time()
         msg.channel = self.channel
-        me = threading.get_ident()
         with hub.lock:
-            for m in hub.members:
-                if m is self:
-                    if self._own:
-                        echo = Message(timestamp=msg.timestamp, arbitration_id=msg.arbitration_id,
-                                       is_extended_id=msg.is_extended_id,
-                                       is_remote_frame=msg.is_remote_frame,
-                                       is_error_frame=msg.is_error_frame, channel=self.channel,
-                                       dlc=msg.dlc, data=msg.data, is_fd=msg.is_fd,
-                                       is_rx=False, check=False)
-                        self._queue.append(echo)
-                        if self._waiting:
-                            self._ready.notify()
-                    continue
+            for m in self._peers:
                 m._queue.append(msg)
                 if m._waiting:
                     m._ready.notify()
+            if self._own:
+                self._echo(msg)
             self.stats["sent"] += 1
-            if hub.dispatcher is not None:
+            d = hub.dispatcher
+            if d is not None:
                 # the running loop delivers this frame too. Sent from inside a handler (this
                 # thread's loop), or by a party that has a handler itself (its own timer thread,
                 # which may hold locks its handler needs): return at once. A plain party (the
                 # master) waits until that loop is done, so that `synchronous` holds for it.
-                if hub.dispatcher != me and self._handler is None:
-                    while hub.dispatcher is not None:
-                        hub.idle.wait()
+                if d != _get_ident() and self._handler is None:
+                    hub.waiters += 1
+                    try:
+                        while hub.dispatcher is not None:
+                            hub.idle.wait()
+                    finally:
+                        hub.waiters -= 1
                 return
-            hub.dispatcher = me
+            if self._holding or not hub.handled:
+                return                      # a burst, or nobody handles frames in this thread
+            hub.dispatcher = _get_ident()
         self._dispatch(hub)
+
+    def _echo(self, msg: Message) -> None:
+        """``receive_own_messages``: a copy marked as transmitted (is_rx False)."""
+        self._queue.append(Message(timestamp=msg.timestamp, arbitration_id=msg.arbitration_id,
+                                   is_extended_id=msg.is_extended_id,
+                                   is_remote_frame=msg.is_remote_frame,
+                                   is_error_frame=msg.is_error_frame, channel=self.channel,
+                                   dlc=msg.dlc, data=msg.data, is_fd=msg.is_fd, is_rx=False,
+                                   check=False))
+        if self._waiting:
+            self._ready.notify()
 
     @staticmethod
     def _dispatch(hub: _Hub) -> None:
         """Call the handlers of the parties with queued frames until none has any (this thread
         owns the dispatch; handlers may send, which only queues)."""
         try:
+            handled = hub.handled
             while True:
-                with hub.lock:
-                    todo = [m._handler for m in hub.members
-                            if m._handler is not None and m._queue]
-                    if not todo:
-                        return
-                for handler in todo:
-                    if handler is not None:
-                        handler()
+                ran = False
+                for m in handled:
+                    if m._queue:
+                        h = m._handler
+                        if h is not None:
+                            h()
+                            ran = True
+                if not ran:
+                    with hub.lock:
+                        if not any(m._queue for m in hub.handled):
+                            return
+                    handled = hub.handled
         finally:
             with hub.lock:
                 hub.dispatcher = None
-                hub.idle.notify_all()
+                if hub.waiters:
+                    hub.idle.notify_all()
+
+    def recv(self, timeout: float | None = None) -> Message | None:
+        """As :meth:`can.BusABC.recv`; a frame already queued (and no filter set) is returned
+        without BusABC's timeout loop (the hot path of an in-process handler)."""
+        q = self._queue
+        if self._filters is None:
+            if q:
+                return q.popleft()
+            if timeout is not None and timeout <= 0.0 and not self._closed:
+                return None
+        return super().recv(timeout)
 
     def _recv_internal(self, timeout: float | None) -> tuple[Message | None, bool]:
         q = self._queue
         if q:
-            self.stats["received"] += 1
             return q.popleft(), False
         if self._closed:
             raise CanOperationError(f"{INTERFACE}: recv on a bus that is shut down")
@@ -201,7 +273,6 @@ class InProcessBus(BusABC):
                         self._ready.wait(rest)
             finally:
                 self._waiting -= 1
-            self.stats["received"] += 1
             return q.popleft(), False
 
     def shutdown(self) -> None:
@@ -214,6 +285,7 @@ class InProcessBus(BusABC):
         with hub.lock:
             self._closed = True
             self._handler = None
+            hub.refresh()
             self._ready.notify_all()
         _leave(hub, self)
         self._queue.clear()
