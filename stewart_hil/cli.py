@@ -306,6 +306,43 @@ _register("rig", "run the virtual rig: six emulated CiA 402 drives on the plant"
           _setup_rig, "stewart_hil.cli:cmd_rig")
 
 
+def _setup_export(p: argparse.ArgumentParser) -> None:
+    p.add_argument("run_dir", metavar="RUN_DIR", help="a run directory (run.bin, can.*.spool)")
+    p.add_argument("--can", choices=("asc", "log", "blf", "none"), default="asc",
+                   help="the CAN log's format (default asc; none: no CAN log)")
+    p.add_argument("--no-csv", action="store_true", help="do not write run.csv")
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    """run.csv from run.bin and the CAN log from its spool: the text forms a run longer than
+    run.record.text_max_s does not write at close (also after a killed run)."""
+    from pathlib import Path
+
+    from stewart_hil.bus.trace import SPOOL_SUFFIX, convert_spool
+    from stewart_hil.errors import ConfigError
+    from stewart_hil.runtime.record import export_csv
+
+    d = Path(args.run_dir)
+    if not (d / "run.bin").is_file() or not (d / "run.columns.json").is_file():
+        raise ConfigError(str(d), "", "not a run directory: run.bin or run.columns.json missing")
+    if not args.no_csv:
+        print(export_csv(d))
+    if args.can != "none":
+        spools = sorted(d.glob(f"*{SPOOL_SUFFIX}"))
+        if not spools:
+            print(f"stewart-hil export: {d}: no CAN spool (the log was written at close)",
+                  file=sys.stderr)
+        for sp in spools:
+            base = sp.name[:-len(SPOOL_SUFFIX)]
+            stem = base.rsplit(".", 1)[0] if base.endswith((".asc", ".log", ".blf")) else base
+            print(convert_spool(sp, args.can, out=sp.with_name(stem)))
+    return 0
+
+
+_register("export", "write run.csv and the CAN log of a run directory from its binary record",
+          _setup_export, "stewart_hil.cli:cmd_export")
+
+
 # -- `stewart-hil drives scan|check|configure` (deployment to real drives: docs/hardware.md) ----
 
 

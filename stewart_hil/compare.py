@@ -32,9 +32,10 @@ DOF = ("surge", "sway", "heave", "roll", "pitch", "yaw")
 def _one(user_file: str | None, sets: list[str], motion: str, controller: str,
          out: str) -> dict[str, Any]:
     """One run in a worker process; returns the scores and the error trace of the commanded
-    DOF (rebuilt from run.csv, i.e. from what was recorded)."""
+    DOF (rebuilt from run.bin, i.e. from what was recorded)."""
     from stewart_hil.config import load_config
     from stewart_hil.runtime.loop import RunOptions
+    from stewart_hil.runtime.record import read_rows
     from stewart_hil.runtime.sim import simulate
     from stewart_hil.trajectory import load_trajectory
 
@@ -42,13 +43,16 @@ def _one(user_file: str | None, sets: list[str], motion: str, controller: str,
     cfg = load_config(user_file, list(sets) + ["can.commissioning=write"])
     mot = load_trajectory(motion, cfg)
     dof = mot.commanded_dofs[0]
+    # the binary record only: compare reads run.bin (stewart-hil export writes run.csv)
     opts = RunOptions(trajectory=motion, controller=controller, lockstep=True,
-                      out_dir=Path(out), plots=False, live=False, handle_signals=False)
+                      out_dir=Path(out), plots=False, live=False, handle_signals=False,
+                      text=False)
     t0 = time.perf_counter()
     res = simulate(cfg, opts, echo=lambda line: None)
     wall = time.perf_counter() - t0
     s = res.summary
-    data = np.genfromtxt(Path(out) / "run.csv", delimiter=",", names=True)
+    cols, rows = read_rows(out)
+    data = {c: rows[:, i] for i, c in enumerate(cols)}
     te = s.get("tracking_errors") or {}
     e = pose_to_report(np.stack([data[f"q{i}"] - data[f"q_d{i}"] for i in range(6)], axis=1))
     window = data["window"] == 1.0

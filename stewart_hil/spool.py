@@ -73,7 +73,10 @@ class Spool:
         self._fd = _shared_fd(size, name)
         #: the ring's file descriptor (another process may map it to read: a live view)
         self.fd = self._fd
-        self.buf = mmap.mmap(self._fd, size)
+        # populated at once: the ring's memory is all there from the start (no page faults in
+        # the loop, a resident size that does not creep up while the ring fills)
+        flags = mmap.MAP_SHARED | getattr(mmap, "MAP_POPULATE", 0)
+        self.buf = mmap.mmap(self._fd, size, flags=flags)
         self._hdr = memoryview(self.buf)[:HEADER_BYTES].cast("Q")
         self._hdr[_CAP] = self.capacity
         self._hdr[_SIZE] = self.record_size

@@ -1,4 +1,5 @@
 import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -31,18 +32,22 @@ OUR_THREADS = ("can-reader", "can-master-heartbeat", "can-log-writer", "stewart-
 
 
 def assert_no_leaks(bus_prefix: str, grace_s: float = 2.0) -> None:
-    """Fail when a master/rig thread or a virtual bus whose channel starts with ``bus_prefix``
-    is still alive ``grace_s`` after a test (python-can's own test style)."""
+    """Fail when a master/rig thread or a virtual or inprocess bus whose channel starts with
+    ``bus_prefix`` is still alive ``grace_s`` after a test (python-can's own test style)."""
     import threading
     import time
 
     from can.interfaces import virtual
+
+    from stewart_hil.transport import inproc
 
     deadline = time.monotonic() + grace_s
     while True:
         threads = [t.name for t in threading.enumerate() if t.name in OUR_THREADS]
         buses = [ch for ch, qs in virtual.channels.items()
                  if str(ch).startswith(bus_prefix) and qs]
+        buses += [ch for ch, hub in list(inproc._hubs.items())
+                  if str(ch).startswith(bus_prefix) and hub.members]
         if not (threads or buses) or time.monotonic() > deadline:
             break
         time.sleep(0.02)
@@ -74,3 +79,22 @@ trajectory:
   sines:
     - {dof: roll, amplitude: 3.0, frequency_hz: 1.0}
 """
+
+
+#: the wall-clock columns of run.csv (everything else is a function of the rig and the law)
+TIMING = ("lateness_s", "compute_s", "tpdo_latency_s", "rpdo_send_s", "cycle_s")
+
+
+def assert_same_rows(a: Path, b: Path) -> None:
+    """Two run directories recorded the same rows (NaN where NaN), timing columns aside."""
+    from stewart_hil.runtime.record import read_rows
+
+    ca, ra = read_rows(a)
+    cb, rb = read_rows(b)
+    assert ca == cb and ra.shape == rb.shape, (ra.shape, rb.shape)
+    keep = [i for i, c in enumerate(ca) if c not in TIMING]
+    x, y = ra[:, keep], rb[:, keep]
+    same = (x == y) | (np.isnan(x) & np.isnan(y))
+    if not same.all():
+        r, c = np.argwhere(~same)[0]
+        raise AssertionError(f"row {r} column {ca[keep[c]]}: {x[r, c]!r} != {y[r, c]!r}")

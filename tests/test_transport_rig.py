@@ -1,5 +1,6 @@
 """`stewart-hil run` and `stewart-hil rig` as two processes over udp_loopback, selected by
---interface/--channel only (the entry point): a short lockstep run starts and stops cleanly."""
+--interface/--channel only (the entry point): a short lockstep run starts and stops cleanly, and
+records exactly what the same run with the rig in the master's process records."""
 
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from conftest import assert_same_rows
 
 from stewart_hil.transport import free_ports
 
@@ -54,6 +56,14 @@ def test_lockstep_run_against_a_rig_process(tmp_path):
         assert s["config"]["can"]["interface"] == "udp_loopback"
         rows = (out / "run.csv").read_text().splitlines()
         assert len(rows) == 1 + s["rows"] and s["rows"] == s["timing"]["cycles"] > 40
+        # the same run in one process (the inprocess bus, no thread hand-over): every value
+        # of every row but the wall-clock timing columns is the same, to the bit
+        same = tmp_path / "sim"
+        p2 = subprocess.run([EXE, "sim", "--cycles", "40", "--out", str(same), "--no-live",
+                             *NOISY], capture_output=True, text=True, timeout=180, env=env,
+                            cwd=ROOT)
+        assert p2.returncode == 0, p2.stdout[-2000:] + p2.stderr[-2000:]
+        assert_same_rows(out, same)
         assert rig.poll() is None, "the rig must outlive the master's run"
         rig.send_signal(signal.SIGTERM)
         assert rig.wait(30) == 0

@@ -355,6 +355,11 @@ class DriveInterface:
         reader is stopped first, so there is exactly one reader."""
         self._require_link().enter_cyclic()
 
+    def take_heartbeat(self) -> None:
+        """From now on (the loop's first cycle) the control thread sends the master's heartbeat
+        (the link's heartbeat thread stops): the only thread of the master that runs."""
+        self._require_link().take_heartbeat()
+
     def end_cyclic(self) -> None:
         if self.link is not None and self.link.cyclic:
             self.link.leave_cyclic()

@@ -109,6 +109,7 @@ class CanLink:
         self._hb_thread: threading.Thread | None = None
         self._hb_stop = threading.Event()
         self._hb_period = 0.0              # 0: no heartbeat produced
+        self._hb_inline = False            # the control thread sends it (take_heartbeat)
         self._hb_next = 0.0
         self._hb_cob = 0
         self._hb_data = b""
@@ -223,7 +224,7 @@ class CanLink:
         """Cyclic mode: read and dispatch frames until none arrives within ``timeout`` (the first
         wait; later reads do not block). Returns the number of frames. The master's heartbeat,
         when due, goes out from here (cyclic mode has no heartbeat thread)."""
-        if self._hb_period and time.monotonic() >= self._hb_next:
+        if self._hb_inline and time.monotonic() >= self._hb_next:
             self._beat()
         recv = self.bus.recv
         n = 0
@@ -295,21 +296,29 @@ class CanLink:
                 self.dispatch(msg)
 
     def enter_cyclic(self) -> None:
-        """Hand the bus to the control thread: stop the reader thread and the heartbeat thread;
-        from now on the control thread reads inline and sends the heartbeat (:meth:`pump`), so
-        it is the only thread of the link that runs. ``synchronous`` is read from the bus now:
-        True when every frame an in-process peer answers with is queued when ``send()``
-        returns (:mod:`stewart_hil.transport.inproc`)."""
+        """Hand the bus to the control thread: stop the reader thread, read inline from now on.
+        ``synchronous`` is read from the bus now: True when every frame an in-process peer
+        answers with is queued when ``send()`` returns (:mod:`stewart_hil.transport.inproc`).
+        The heartbeat stays on its thread until :meth:`take_heartbeat`."""
         self.stop_reader()
-        self._stop_hb_thread()
         self.synchronous = bool(getattr(self.bus, "synchronous", False))
         self.cyclic = True
+
+    def take_heartbeat(self) -> None:
+        """Cyclic mode, from the first cycle of a loop on: the heartbeat thread stops and the
+        control thread sends the heartbeat (:meth:`pump`), so it is the only thread of the link
+        that runs. (Until then the thread keeps the drives' heartbeat consumers fed through the
+        start-up's computations.)"""
+        if self.cyclic:
+            self._stop_hb_thread()
+            self._hb_inline = True
 
     def leave_cyclic(self) -> None:
         """Back to service mode: frames waiting in the bus are read by the reader thread, the
         heartbeat by its thread."""
         self.cyclic = False
         self.synchronous = False
+        self._hb_inline = False
         if not self._closed:
             self.start_reader()
             if self._hb_period:
@@ -327,7 +336,7 @@ class CanLink:
         self._hb_data = bytes([state])
         self._hb_period = float(period_s)
         self._hb_next = time.monotonic()
-        if not self.cyclic:
+        if not self._hb_inline:
             self._start_hb_thread()
 
     def _beat(self) -> None:
@@ -364,6 +373,7 @@ class CanLink:
     def stop_heartbeat(self) -> None:
         self._stop_hb_thread()
         self._hb_period = 0.0
+        self._hb_inline = False
 
     def close(self) -> None:
         """Stop the threads (the bus itself belongs to whoever opened it)."""

@@ -420,6 +420,7 @@ class CycleLoop:
         self.parts = dict.fromkeys(("hw", "control", "forward_kinematics", "safety", "record"),
                                    0.0)
         self.wall_s = 0.0                         # from the first cycle to the loop's end
+        self.cpu_s = 0.0                          # the process's CPU over the same span
 
     # -- the state machine ----------------------------------------------------------------------
 
@@ -432,16 +433,18 @@ class CycleLoop:
         return self.phase is Phase.SAFE_STOP
 
     def run(self) -> None:
+        self.hw.take_heartbeat()                  # no thread of the master runs from now on
         if self.enabled:
             self.monitor.enabled = False
             self.hw.request_enable()              # the drives walk CiA 402 inside the loop
         self.pacing.start()
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         try:
             while not self.done:
                 self.step()
         finally:
             self.wall_s = time.perf_counter() - t0
+            self.cpu_s = time.process_time() - c0
             if self._pending is not None:   # real time: the last row, no checks, the record
                 try:
                     self.flush_pending(check=False)
@@ -894,7 +897,7 @@ def _parts(loop: CycleLoop, acc0: dict[str, float], acc1: dict[str, float]) -> d
     parts["master"] = parts.pop("hw") - inside
     parts.update(rig)
     total = sum(parts.values())
-    return {"loop_wall_s": loop.wall_s,
+    return {"loop_wall_s": loop.wall_s, "loop_cpu_s": loop.cpu_s,
             "parts_us": {k: v / n * 1e6 for k, v in parts.items()},
             "parts_total_us": total / n * 1e6,
             "overhead_ratio": loop.wall_s / total if total > 0 else None}

@@ -159,7 +159,7 @@ def load_run(out: Path) -> tuple[dict, dict[str, np.ndarray]]:
     lines = (out / "run.csv").read_text().splitlines()
     cols = lines[0].split(",")
     data = np.array([[float(v) for v in ln.split(",")] for ln in lines[1:]]).reshape(-1, len(cols))
-    assert not (out / "run.bin").exists(), "the record was not closed"
+    assert summary["rows"] == len(data), "the record was not closed"
     return summary, {c: data[:, i] for i, c in enumerate(cols)}
 
 
@@ -197,6 +197,21 @@ def test_lockstep_run_and_rig_processes_start_and_stop_cleanly(procs, tmp_path):
     assert states == {n: NMT_STOPPED for n in range(1, 7)}, states
     # every SYNC the master sent reached the rig (commissioning's pre-cycles + the loop)
     assert stop_rig(rig) == s["safety"]["startup_syncs"] + s["safety"]["syncs_in_loop"]
+    # the same run with the rig in one process (the inprocess bus) records the same rows, to
+    # the bit: the real kernel path between two processes changes nothing
+    same = tmp_path / "sim"
+    sim = Proc("sim", [EXE, "sim", "--cycles", str(cycles), "--out", str(same), "--no-live",
+                       *_sets(MASTER + LOCKSTEP_RIG)], tmp_path / "sim.log")
+    procs.append(sim)
+    assert sim.wait(TIMEOUT - 120) == 0, sim.text()[-3000:]
+    s2, rows2 = load_run(same)
+    timing = {"lateness_s", "compute_s", "tpdo_latency_s", "rpdo_send_s", "cycle_s"}
+    assert set(rows) == set(rows2)
+    for c in rows:
+        if c not in timing:
+            a, b = rows[c], rows2[c]
+            assert a.shape == b.shape and bool(np.all((a == b) | (np.isnan(a) & np.isnan(b)))), c
+    assert s2["tracking_errors"] == s["tracking_errors"]
     print(f"\nlockstep two-process run over vcan0: {s['rows']} cycles, "
           f"{time.monotonic() - t0:.0f} s in the guest")
 

@@ -76,12 +76,12 @@ INTERFACE = "udp_loopback"
 INTERFACE_WHY = (
     "the project's own python-can interface (stewart_hil.transport.udp): unicast UDP between "
     "two endpoints bound to 127.0.0.1, one CAN frame per datagram, blocking select (no busy "
-    "wait), refuses non-loopback addresses, counts lost datagrams by sequence number. Measured "
-    "alternatives (design notes 2): python-can-remote (TCP server, 380/864 us ping-pong, slow "
-    "with many processes, listens on 0.0.0.0 unless -H), udp_multicast (cannot bind to lo, only "
-    "in a private netns, dropped 24-34 % of frames under load), can-cannelloni (a young 0.1.0 "
-    "plugin, an extra dependency for the same datagram idea). Not a CAN bus: no arbitration, "
-    "no ACK, no error frames.")
+    "wait), refuses non-loopback addresses, counts lost datagrams by sequence number. The "
+    "alternatives weighed (design notes 2, docs/runtime.md): python-can-remote (a TCP server "
+    "that listens on 0.0.0.0 unless -H), udp_multicast (cannot bind to lo, only in a private "
+    "netns), can-cannelloni (a young plugin, an extra dependency for the same datagram idea). "
+    "Not a CAN bus: no arbitration, no ACK, no error frames. Its measured round trip in this "
+    "run: interface_ping_pong_us.")
 ENABLED_LINE = "operation enabled"
 TICK = os.sysconf("SC_CLK_TCK")
 
@@ -350,7 +350,11 @@ def main() -> int:
                          "run.realtime.sched_fifo_priority itself); default: normal")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="extra configuration override for both processes")
+    ap.add_argument("--smoke", action="store_true",
+                    help="2 s per case: the code paths, not judged")
     args = ap.parse_args()
+    if args.smoke:
+        args.seconds = 2.0
     cfg = load_config(sets=args.set)
     period = float(cfg["run"]["period_s"])
     cycles = int(round(args.seconds / period))
@@ -377,7 +381,7 @@ def main() -> int:
         "seconds": args.seconds, "period_s": period, "cycles_requested": cycles,
         "trajectory": "roll 7 deg / 0.3 Hz (config/trajectories/roll.yaml, more periods)",
         "controller": "RJTSC", "cpus": os.cpu_count(), "python": sys.version.split()[0],
-        "goals": {"late_cycles": 0, "lateness_p99_us": 200, "controller_cpu_us": 300},
+        "smoke": args.smoke,
     }
     with tempfile.TemporaryDirectory(prefix="bench-loop-") as tmp:
         out = Path(args.keep) if args.keep else Path(tmp)
@@ -394,7 +398,7 @@ def main() -> int:
                 "inprocess", [str(EXE), "sim", *common, "--out", str(out / "inprocess")],
                 out, args.seconds, period, None, None, timeout,
                 preexec(None, args.master_fifo))
-            result["inprocess"]["interface"] = "virtual (python-can, one process)"
+            result["inprocess"]["interface"] = "inprocess (stewart_hil.transport.inproc)"
             result["inprocess"]["master_process"] = {"sched_fifo": args.master_fifo}
         if args.only in (None, "two_process"):
             a, b = free_ports(2)
@@ -407,14 +411,55 @@ def main() -> int:
                          preexec(rig_cpu, rig_fifo), timeout,
                          preexec(None, args.master_fifo))
             r["interface"] = INTERFACE
-            r["interface_ping_pong_us"] = ping_pong_us()
+            r["interface_ping_pong_us"] = ping_pong_us(200 if args.smoke else 2000)
             r["interface_why"] = INTERFACE_WHY
             r["rig_process"] = {"cpu_affinity": rig_cpu, "sched_fifo": rig_fifo,
                                 "note": result_note}
             r["master_process"] = {"sched_fifo": args.master_fifo}
             result["two_process"] = r
+    result["verdict"] = verdict(result, args.smoke)
     print(json.dumps(result))
     return 0
+
+
+def verdict(result: dict[str, Any], smoke: bool) -> dict[str, Any]:
+    """Issue 13's goals for this bench, judged on what was measured in this run: two_process
+    against the platform case of the same run (no cycle later than T/2 where the platform has
+    none, lateness p99 within the platform's + 150 us), its master process <= 300 us of CPU per
+    cycle, TPDO latency p99 <= 400 us, and the inprocess case running its whole time."""
+    plat = result.get("platform") or {}
+    two = result.get("two_process") or {}
+    inp = result.get("inprocess") or {}
+    goals: dict[str, dict[str, Any]] = {}
+
+    def judge(name: str, value: Any, goal: str, passed: bool | None) -> None:
+        goals[name] = {"goal": goal, "value": value,
+                       "judged": passed is not None and not smoke,
+                       "passed": None if smoke else passed}
+
+    if two and plat:
+        pl = plat.get("late_cycles")
+        judge("two_process.late_cycles", two.get("late_cycles"),
+              "0 where the platform has 0" if pl == 0 else f"platform has {pl}: not judged",
+              (two.get("late_cycles") == 0) if pl == 0 and two.get("late_cycles") is not None
+              else None)
+        p99, pp99 = two.get("lateness_p99_us"), plat.get("lateness_p99_us")
+        judge("two_process.lateness_p99_us", p99, f"<= platform {pp99} + 150",
+              (p99 <= pp99 + 150.0) if p99 is not None and pp99 is not None else None)
+    if two:
+        cpu = two.get("master_process_cpu_us_per_cycle")
+        judge("two_process.master_process_cpu_us_per_cycle", cpu, "<= 300",
+              cpu <= 300.0 if cpu is not None else None)
+        lat = two.get("tpdo_latency_p99_us")
+        judge("two_process.tpdo_latency_p99_us", lat, "<= 400",
+              lat <= 400.0 if lat is not None else None)
+    if inp:
+        req = result.get("cycles_requested")
+        ran = inp.get("stop_reason") == f"cycle limit ({req} cycles)" or \
+            inp.get("stop_reason") == "end of motion"
+        judge("inprocess.whole_run", inp.get("stop_reason"), "runs its whole time", ran)
+    judged = [g["passed"] for g in goals.values() if g["judged"]]
+    return {"smoke": smoke, "goals": goals, "ok": None if smoke else all(judged)}
 
 
 if __name__ == "__main__":
