@@ -364,23 +364,28 @@ class Rig:
         self.handler_s += time.perf_counter() - t0
 
     def _run_timers(self) -> None:
-        """Synchronous mode: frames are handled in the senders' threads (:meth:`_on_frames`, which
-        also runs the timers then); this thread runs them only when no frame came for
-        _STALL_GRACE_S past a deadline (a silent bus: watchdogs, heartbeats)."""
+        """Synchronous mode: frames are handled in the senders' threads (:meth:`_on_frames`,
+        which also runs the timers then); this thread runs them only when a deadline has passed
+        and no frame came for _STALL_GRACE_S (a silent bus: watchdogs, heartbeats). It never
+        spins: while frames flow it sleeps until the grace after the last one is over."""
         clock = self._clock
         stop = self._stop
         try:
             while True:
-                wait = self._next_poll - clock()
-                if wait > 0.0:
-                    wait += _STALL_GRACE_S      # frames that flow run the timers themselves
-                if stop.wait(min(_MAX_BLOCK_S, wait) if wait > 0.0 else 0.0):
+                now = clock()
+                due, last = self._next_poll, self._last_frames
+                if now < due:
+                    wake = due + _STALL_GRACE_S    # the handler has the first chance
+                elif now - last < _STALL_GRACE_S:
+                    wake = last + _STALL_GRACE_S   # frames flow: the next one runs the timers
+                else:
+                    with self.lock:
+                        now = clock()
+                        if now >= self._next_poll and now - self._last_frames >= _STALL_GRACE_S:
+                            self.poll(now)
+                    wake = now                     # at least a millisecond before the next look
+                if stop.wait(min(_MAX_BLOCK_S, max(wake - now, 0.001))):
                     return
-                with self.lock:
-                    now = clock()
-                    if now >= self._next_poll + _STALL_GRACE_S or (
-                            now >= self._next_poll and now - self._last_frames > _STALL_GRACE_S):
-                        self.poll(now)
         finally:
             self._cpu_total = time.thread_time()
 
