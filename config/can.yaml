@@ -12,7 +12,7 @@ can:
   state_timeout_s: 1.0         # an NMT or CiA 402 state change (and 0x6061) must show within this
   master_node_id: 127          # the master's node id: it produces heartbeat 0x700 + this id
   stale_cycles: 3              # a leg whose sync TPDOs are older than this many cycles is "stale"
-  log_flush_s: 0.5             # the CAN log is written by a background thread this often (0: at close)
+  log_flush_s: 0.5             # the CAN log's writer process appends its ring to the spool this often (0: 50 ms)
   # Commissioning at the start of a run: write (the PDO maps, heartbeat, 0x60C2 and mode are written
   # into every drive; the virtual rig's default) or verify (they are read back and any difference
   # refuses the start: `stewart-hil drives configure --store` once, then every run verifies; the
