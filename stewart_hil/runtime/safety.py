@@ -193,19 +193,12 @@ class SafetyMonitor:
         self.max_step = self.rate_margin * self.v_max * period
         self.enabled = enabled          # the drives are expected in OPERATION ENABLED
         self._not_sent_reason = not_sent_reason or (lambda: "")
-        self._y_prev = np.full(n, np.nan)     # each leg's last fresh sample ...
-        self._gap = np.zeros(n)               # ... and the cycles since it
+        # per leg, as Python floats (six values: cheaper than numpy calls, the same arithmetic)
+        self._y_prev = [math.nan] * n         # each leg's last fresh sample ...
+        self._gap = [0.0] * n                 # ... and the cycles since it
         # cycles since a leg was last stale: a late frame counts in the cycle it arrives, so
         # the samples after a stale one may be shifted by a cycle (one cycle more allowed)
-        self._since_stale = np.full(n, 1e9)
-        self._slack = np.zeros(n)
-        self._stale_now = np.zeros(n, dtype=bool)
-        self._dy = np.zeros(n)
-        self._lim = np.zeros(n)
-        self._fresh = np.zeros(n, dtype=bool)
-        self._over = np.zeros(n, dtype=bool)
-        self._sw = np.zeros(n, dtype=np.int64)
-        self._bad = np.zeros(n, dtype=bool)
+        self._since_stale = [1e9] * n
         self._have_prev = False
         self._tx_fail_run = 0
         self._tx_errors = 0
@@ -214,9 +207,10 @@ class SafetyMonitor:
 
     def arm(self, y: np.ndarray, tx_errors: int, bad_frames: int) -> None:
         """Start from the pre-cycle state (no leg-rate check against older values)."""
-        self._y_prev[:] = y
-        self._gap[:] = 0.0
-        self._since_stale[:] = 1e9
+        n = len(self._y_prev)
+        self._y_prev = [float(v) for v in y]
+        self._gap = [0.0] * n
+        self._since_stale = [1e9] * n
         self._have_prev = bool(np.isfinite(y).all())
         self._tx_errors = tx_errors
         self._bad_frames = bad_frames
@@ -260,52 +254,44 @@ class SafetyMonitor:
                             f"cycles (bus-off or interface down; {tx_errors} failed sends in all)",
                             cycle, sync, t)
         if stop is None and self.enabled:
-            sw = self._sw
-            np.bitwise_and(m.statuswords, 0x006F, out=sw)
-            np.not_equal(sw, 0x0027, out=self._bad)
-            if self._bad.any():
-                legs = [int(i) for i in np.flatnonzero(self._bad)]
-                words = [int(m.statuswords[i]) for i in legs]
-                faulted = [w & cia402.SW_FAULT for w in words]
+            words = m.statuswords.tolist()
+            bad = [i for i, w in enumerate(words) if (w & 0x006F) != 0x0027]
+            if bad:
+                faulted = [words[i] & cia402.SW_FAULT for i in bad]
                 kind = "drive_fault" if any(faulted) else "drive_not_enabled"
                 stop = SafeStop(kind, "; ".join(
-                    f"node {self.node_ids[i]}: statusword {cia402.state_name(w)}"
-                    for i, w in zip(legs, words)), cycle, sync, t, [i + 1 for i in legs],
-                    [self.node_ids[i] for i in legs])
+                    f"node {self.node_ids[i]}: statusword {cia402.state_name(words[i])}"
+                    for i in bad), cycle, sync, t, [i + 1 for i in bad],
+                    [self.node_ids[i] for i in bad])
         # a leg may move at most margin x v_max x T per cycle since its last fresh sample (a
         # stale leg repeats its old value; the next fresh one may have moved several cycles)
-        fresh = self._fresh
-        np.equal(m.age_cycles, 0, out=fresh)
-        self._gap += 1.0
-        self._since_stale += 1.0
-        np.logical_not(fresh, out=self._stale_now)
-        np.copyto(self._since_stale, 0.0, where=self._stale_now)
+        ages = m.age_cycles.tolist()
+        ys = y.tolist()
+        gap, since, y_prev = self._gap, self._since_stale, self._y_prev
+        n = len(ys)
+        for i in range(n):
+            gap[i] += 1.0
+            since[i] = since[i] + 1.0 if ages[i] == 0 else 0.0
         if stop is None and self._have_prev:
-            dy = self._dy
-            np.subtract(y, self._y_prev, out=dy)
-            np.abs(dy, out=dy)
-            np.less_equal(self._since_stale, float(self.stale_limit), out=self._over)
-            np.add(self._gap, self._over, out=self._slack)
-            np.multiply(self._slack, self.max_step, out=self._lim)
-            over = self._over
-            np.greater(dy, self._lim, out=over)            # NaN compares False: not here
-            np.logical_and(over, fresh, out=over)
-            if over.any():
-                i = int(np.flatnonzero(over)[0])
-                n = int(self._gap[i])
-                stop = SafeStop("leg_rate", f"leg {i + 1} moved {dy[i] * 1e3:.3f} mm in {n} "
-                                f"cycle{'s' if n > 1 else ''} ({dy[i] / (n * self.period):.2f} "
-                                f"m/s; limit {self.rate_margin:g} x {self.v_max:.3f} m/s, the "
-                                f"cylinder's speed limit)", cycle, sync, t, [i + 1],
-                                [self.node_ids[i]])
+            limit, step = float(self.stale_limit), self.max_step
+            for i in range(n):
+                if ages[i] != 0:
+                    continue
+                dy = abs(ys[i] - y_prev[i])
+                if dy > (gap[i] + (1.0 if since[i] <= limit else 0.0)) * step:  # NaN: False
+                    g = int(gap[i])
+                    stop = SafeStop("leg_rate", f"leg {i + 1} moved {dy * 1e3:.3f} mm in {g} "
+                                    f"cycle{'s' if g > 1 else ''} ({dy / (g * self.period):.2f} "
+                                    f"m/s; limit {self.rate_margin:g} x {self.v_max:.3f} m/s, "
+                                    f"the cylinder's speed limit)", cycle, sync, t, [i + 1],
+                                    [self.node_ids[i]])
+                    break
         if stop is None:
-            lo = float(y.min())
-            hi = float(y.max())
-            if lo < self.soft_lo or hi > self.soft_hi or not (lo == lo and hi == hi):
-                bad = [i for i, v in enumerate(y)
-                       if not (self.soft_lo <= v <= self.soft_hi)]
+            lo_, hi_ = self.soft_lo, self.soft_hi
+            bad = [i for i, v in enumerate(ys) if not (lo_ <= v <= hi_)]   # NaN: outside
+            if bad:
                 stop = SafeStop("soft_limit", "leg(s) " + ", ".join(
-                    f"{i + 1} at {y[i]:.4f} m" for i in bad) + f" outside the soft limits "
+                    f"{i + 1} at {ys[i]:.4f} m" for i in bad) + f" outside the soft limits "
                     f"[{self.soft_lo}, {self.soft_hi}] m (platform.geometry leg_min_m/leg_max_m)",
                     cycle, sync, t, [i + 1 for i in bad], [self.node_ids[i] for i in bad])
         if stop is None and not fk_ok:
@@ -317,8 +303,10 @@ class SafetyMonitor:
                             if controller_fault else
                             f"the force command was not sent ({self._not_sent_reason()})",
                             cycle, sync, t)
-        np.copyto(self._y_prev, y, where=fresh)
-        np.copyto(self._gap, 0.0, where=fresh)
+        for i in range(n):
+            if ages[i] == 0:
+                y_prev[i] = ys[i]
+                gap[i] = 0.0
         self._have_prev = True
         if stop is not None:
             flags |= FLAG_SAFE_STOP
