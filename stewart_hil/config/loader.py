@@ -286,12 +286,25 @@ def _norm(key: str) -> str:
     return ".".join("*" if p.isdigit() else p for p in key.split("."))
 
 
+_RULE_CACHE: dict[tuple[int, str], tuple[dict[str, Rule], Rule | None]] = {}
+
+
 def _rule_for(key: str, rules: dict[str, Rule]) -> Rule | None:
+    """The first rule whose pattern matches ``key`` (digits as ``*``); memoised per rules table
+    (a configuration is validated several times per run: each override re-validates)."""
     nk = _norm(key)
+    ck = (id(rules), nk)
+    hit = _RULE_CACHE.get(ck)
+    if hit is not None and hit[0] is rules:
+        return hit[1]
+    found = None
     for pattern, rule in rules.items():
         if fnmatch.fnmatchcase(nk, pattern):
-            return rule
-    return None
+            found = rule
+            break
+    if len(_RULE_CACHE) < 100_000:
+        _RULE_CACHE[ck] = (rules, found)
+    return found
 
 
 def _type_name(v: Any) -> str:

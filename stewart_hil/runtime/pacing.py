@@ -167,10 +167,12 @@ def apply_realtime(settings: dict[str, Any], enable: bool = True) -> RealtimeRep
             rep.add("lock_memory", *_mlockall())
         else:
             rep.add("lock_memory", False, "disabled in config")
-    gc.collect()
+    # the young generations only: a full collection of this heap (MuJoCo, numpy, the table)
+    # took 0.3-0.9 s per run; frozen and disabled, nothing older is scanned inside the loop
+    gc.collect(1)
     gc.freeze()
     gc.disable()
-    rep.add("gc", True, "collected, frozen and disabled inside the loop")
+    rep.add("gc", True, "young generations collected, heap frozen, GC disabled inside the loop")
     si = float(settings.get("switch_interval_s", 0.0005))
     sys.setswitchinterval(si)
     rep.add("switch_interval", True, f"GIL switch interval {si * 1e6:g} us")

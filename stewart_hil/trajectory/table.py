@@ -10,7 +10,10 @@ the Jacobian J(q_d), the nominal load on each nut F_L (eq. 19 on the desired mot
 
 from __future__ import annotations
 
+import collections
+import dataclasses
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -72,7 +75,48 @@ def concat(first: Table, second: Table, name: str = "") -> Table:
                  name=name, **parts)
 
 
+#: tables of the paper's motions kept per process (a study runs the same motions on every rig:
+#: the table depends on the motion, the nominal model and the period, not on the rig)
+_CACHE: "collections.OrderedDict[tuple[Any, ...], Table]" = collections.OrderedDict()
+CACHE_TABLES = 8
+CACHE_MAX_ROWS = 65536                      # 84 MB; a paper motion has about 8,000
+
+
+def _model_key(model: Model) -> tuple[Any, ...]:
+    out: list[Any] = []
+    for f in dataclasses.fields(model):
+        v = getattr(model, f.name)
+        out.append(np.asarray(v, dtype=float).tobytes() if isinstance(v, np.ndarray) else v)
+    return tuple(out)
+
+
 def tabulate(motion: Motion, model: Model, period: float, *, name: str | None = None) -> Table:
+    """:func:`compute_table`, kept per process for sinusoidal motions (the same motion on the
+    same nominal model at the same period is the same table: its arrays are read-only)."""
+    from stewart_hil.trajectory.motion import SineMotion
+
+    if not isinstance(motion, SineMotion):
+        return compute_table(motion, model, period, name=name)
+    key = (repr(motion), _model_key(model), float(period), name)
+    hit = _CACHE.get(key)
+    if hit is not None:
+        _CACHE.move_to_end(key)
+        return hit
+    table = compute_table(motion, model, period, name=name)
+    if len(table) > CACHE_MAX_ROWS:
+        return table                        # a long motion: one run's, not kept
+    for f in dataclasses.fields(table):
+        v = getattr(table, f.name)
+        if isinstance(v, np.ndarray):
+            v.setflags(write=False)
+    _CACHE[key] = table
+    while len(_CACHE) > CACHE_TABLES:
+        _CACHE.popitem(last=False)
+    return table
+
+
+def compute_table(motion: Motion, model: Model, period: float, *,
+                  name: str | None = None) -> Table:
     """Sample ``motion`` at ``t_k = k * period`` for k = 0 .. ceil(duration / period) (the last
     row is at or after the end, holding the end point) and compute the nominal terms.
 
