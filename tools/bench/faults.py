@@ -2,16 +2,19 @@
 the in-process virtual rig; prints ONE JSON object (docs/safety.md explains every key).
 
 Each run is a real ``simulate()`` run: commissioning, the move to the start and a short motion
-over the ``virtual`` bus, with a ``FaultyBus`` (stewart_hil.inject) on both sides (the side
-without faults passes frames through and only counts SYNCs). A rig hook
-(runtime.safety.rig_fault_hook) makes ``emcy`` put the emulated drive really into its fault and
-``kill_rig`` end the rig's thread. The plant is observed directly (rig.sync wrapped): the true leg
-lengths, the pose and every drive's CiA 402 state per period; after the run the plant goes on
-for ``--settle-s`` with whatever torque each drive still produces (its own watchdogs acting), so
-the platform's settling after the stop is measured too.
+over the ``inprocess`` bus (the rig handles each frame inside the master's send), with a
+``FaultyBus`` (stewart_hil.inject) on both sides (the side without faults passes frames through
+and only counts SYNCs). A rig hook (runtime.safety.rig_fault_hook) makes ``emcy`` put the
+emulated drive really into its fault and ``kill_rig`` kill the rig (no frame handled or sent any
+more, the plant stops). The plant is observed directly (rig.sync wrapped): the true leg lengths,
+the pose and every drive's CiA 402 state per period; after the run the plant goes on for
+``SETTLE_S`` (0.5 s) with whatever torque each drive still produces (its own watchdogs acting),
+so the platform's settling after the stop is measured too. The record is read from the run's
+``run.bin`` (no run.csv or ASC log is written: ``RunOptions.text=False``).
 
     .venv/bin/python tools/bench/faults.py                 # the full campaign (>= 200 runs)
     .venv/bin/python tools/bench/faults.py --quick         # one run per variant
+    .venv/bin/python tools/bench/faults.py --smoke         # one run per kind and outcome
     .venv/bin/python tools/bench/faults.py --kinds drop,emcy --jobs 2
 
 Per kind: ``runs``, ``injected`` (fault events the injector logged up to the stop), ``detected``
@@ -25,7 +28,19 @@ stop active, disabled or fault), ``safe_after_detect_max`` (goal <= 10), ``max_o
 (true legs beyond rig.hard_stop_*), ``max_beyond_soft_m`` (beyond platform.geometry leg limits),
 ``max_deviation_mm/deg`` (pose vs. the fault-free baseline from injection to detection, or to the
 end for tolerated faults), ``max_excursion_mm/deg`` (pose vs. the pose at detection, through the
-stop and the settling), ``rows_lost`` (loop SYNCs minus run.csv rows; must be 0).
+stop and the settling), ``rows_lost`` (loop SYNCs minus the rows in the run's record,
+``run.bin``, plus any mismatch with run.json's row count; must be 0).
+
+The JSON's ``verdict`` (tools/bench/README.md) judges the campaign's goals (issue 7): every run
+started, every fault detected (or undetectable and harmless), every expected safe stop and no
+unexpected one, the safe state within 10 cycles of the detection, no leg beyond its hard
+limits, nothing lost, the two fault-free baselines identical (lockstep is deterministic), and
+at least 200 runs within a few minutes (read as 5). The 10-cycle goal is judged over every
+kind, bus-off included, which the master cannot make safe (nothing it sends arrives): it fails
+there with the default drive watchdog (12 periods, docs/safety.md); bus-off is judged on its own
+against the drives' watchdog (``busoff_safe_by_drive_watchdog``). ``--smoke``: one run of each kind and
+expected outcome (13 runs and the two baselines, about 15 s); the campaign's size and wall
+time are then not judged, every other goal is, on those runs.
 """
 
 from __future__ import annotations
@@ -47,6 +62,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from _verdict import Verdict  # noqa: E402
 
 # The campaign's configuration (on top of the defaults), and why:
 BASE_SETS = [
@@ -229,6 +248,7 @@ def _run_once(job: Job | None, traj: str, work: str, max_cycles: int,
               settle_s: float) -> dict[str, Any]:
     from stewart_hil.inject import parse_spec, wrap
     from stewart_hil.runtime.loop import RunOptions
+    from stewart_hil.runtime.record import read_rows
     from stewart_hil.runtime.safety import rig_fault_hook
     from stewart_hil.runtime.sim import simulate
 
@@ -267,7 +287,7 @@ def _run_once(job: Job | None, traj: str, work: str, max_cycles: int,
         rig.sync = sync
 
     opts = RunOptions(trajectory=traj, lockstep=True, out_dir=out, max_cycles=max_cycles,
-                      plots=False, handle_signals=False, live=False, hold_s=HOLD_S)
+                      plots=False, handle_signals=False, live=False, hold_s=HOLD_S, text=False)
     t0 = time.perf_counter()
     try:
         res = simulate(cfg, opts, echo=lambda line: None, rig_hook=rig_hook, bus_wrap=bus_wrap)
@@ -285,26 +305,26 @@ def _run_once(job: Job | None, traj: str, work: str, max_cycles: int,
         for _ in range(int(round(settle_s / period))):
             rig.sync()
     summary = res.summary
-    data = np.genfromtxt(out / "run.csv", delimiter=",", names=True)
-    data = np.atleast_1d(data)
+    cols, rows = read_rows(out)                  # the record as the run wrote it (run.bin)
+    data = {c: rows[:, i] for i, c in enumerate(cols)}
     run_json = json.loads((out / "run.json").read_text())
-    csv_rows = int(data.shape[0]) if data.size else 0
+    rec_rows = int(rows.shape[0])
     obs = {
         "job": asdict(job) if job is not None else None,
         "exit_code": res.exit_code,
         "wall_s": wall,
         "summary_safe_stop": summary.get("safe_stop"),
         "stop_reason": summary.get("stop_reason"),
-        "rows_csv": csv_rows,
+        "rows_rec": rec_rows,
         "rows_json": run_json.get("rows"),
         "syncs_in_loop": summary.get("safety", {}).get("syncs_in_loop"),
         "final_states": summary.get("safety", {}).get("final_drive_states"),
         "shutdown_problems": len(summary.get("shutdown_problems", [])),
         "events": {side: [list(e) for e in w.events] for side, w in wrappers.items()},
-        "rec_sync": data["sync"].astype(int).tolist() if csv_rows else [],
-        "rec_phase": data["phase"].astype(int).tolist() if csv_rows else [],
-        "rec_ages": np.stack([data[f"age{i}"] for i in range(6)], 1).tolist() if csv_rows else [],
-        "rec_y": np.stack([data[f"y{i}"] for i in range(6)], 1).tolist() if csv_rows else [],
+        "rec_sync": data["sync"].astype(int).tolist() if rec_rows else [],
+        "rec_phase": data["phase"].astype(int).tolist() if rec_rows else [],
+        "rec_ages": np.stack([data[f"age{i}"] for i in range(6)], 1).tolist() if rec_rows else [],
+        "rec_y": np.stack([data[f"y{i}"] for i in range(6)], 1).tolist() if rec_rows else [],
         "plant_cycle": plant["cycle"],
         "plant_legs": np.array(plant["legs"]).tolist(),
         "plant_pose": np.array(plant["pose"]).tolist(),
@@ -442,8 +462,8 @@ def evaluate(obs: dict[str, Any], base: dict[str, Any]) -> dict[str, Any]:
         "safe_stop": ss["kind"] if ss else None, "exit_code": obs["exit_code"],
         "safe_stop_message": ss["message"] if ss else None, "late_frame": late_frame,
         "missed_detail": missed_detail,
-        "rows_lost": (obs["syncs_in_loop"] or 0) - obs["rows_csv"] +
-        abs((obs["rows_json"] or 0) - obs["rows_csv"]),
+        "rows_lost": (obs["syncs_in_loop"] or 0) - obs["rows_rec"] +
+        abs((obs["rows_json"] or 0) - obs["rows_rec"]),
         "wall_s": obs["wall_s"], "max_rig_gap_s": obs.get("max_rig_gap_s"),
     }
     # the true legs over the whole run and the settling
@@ -572,16 +592,79 @@ def aggregate(results: list[dict[str, Any]]) -> dict[str, Any]:
     return kinds
 
 
+def smoke_jobs(kinds: set[str] | None = None) -> list[Job]:
+    """The smoke campaign: of --quick's runs (one seed, the motion moment), the first of each
+    fault kind and expected outcome."""
+    seen: set[tuple[str, str]] = set()
+    out: list[Job] = []
+    for j in build_jobs(1, kinds, quick=True):
+        if (j.kind, j.expect) not in seen:
+            seen.add((j.kind, j.expect))
+            out.append(j)
+    return out
+
+
+def judge(kinds: dict[str, Any], runs: int, wall_s: float, repeat_mm: float | None,
+          smoke: bool) -> dict[str, Any]:
+    """The campaign's verdict (issue 7's goals) from what the runs showed."""
+    v = Verdict(smoke)
+    ks = kinds.values()
+    src = "issue 7"
+    v.check("every_run_started", sum(k["runs_not_started"] for k in ks), "==", 0,
+            kind="correctness", source="runs refused at start-up 3 times")
+    v.check("every_fault_detected", sum(k["missed"] for k in ks), "==", 0, kind="correctness",
+            source=f"{src}: missed = injected - detected - undetectable")
+    v.check("every_expected_safe_stop", sum(k["missing_stops"] for k in ks), "==", 0,
+            kind="correctness", source=src)
+    v.check("no_unexpected_stop", sum(k["unexpected_stops"] for k in ks), "==", 0,
+            kind="correctness", source=src)
+    sad = [k["safe_after_detect_max"] for k in ks if k["safe_after_detect_max"] is not None]
+    never = sum(k["safe_never_reached"] for k in ks)
+    v.check("safe_within_10_cycles_of_detection", None if never else max(sad, default=0),
+            "<=", 10, kind="correctness",
+            source=f"{src} (safe_after_detect_max over every kind; null: a stop never safe)")
+    bo = kinds.get("busoff")
+    if bo is not None and bo["safe_stops"]:
+        limit = int(_cfg()["drive"]["sync_timeout_periods"]) + 2
+        v.check("busoff_safe_by_drive_watchdog",
+                None if bo["safe_never_reached"] else bo["safe_after_detect_max"], "<=", limit,
+                kind="correctness",
+                source="docs/safety.md: nothing reaches the drives; their own watchdog "
+                       "(drive.sync_timeout_periods, + 2 periods in the emulator) makes it safe")
+    v.check("no_leg_beyond_hard_limits",
+            max((k["max_overtravel_m"] or 0.0) for k in ks) if kinds else None, "==", 0.0,
+            kind="correctness", source=f"{src}: max_overtravel_m")
+    v.check("nothing_lost", sum(k["rows_lost"] for k in ks), "==", 0, kind="correctness",
+            source=f"{src}: rows_lost")
+    v.check("baseline_repeatable_mm", repeat_mm, "==", 0.0, kind="correctness",
+            source="lockstep is deterministic: two fault-free runs, the same pose")
+    if smoke:
+        why = "a smoke campaign is one run of each kind and outcome"
+        v.not_judged("campaign_runs", ">=", 200, why, measured=runs, kind="correctness",
+                     source=src)
+        v.not_judged("campaign_wall_s", "<=", 300.0, why, measured=round(wall_s, 1),
+                     source=f"{src}: within a few minutes (read as 5)")
+    else:
+        v.check("campaign_runs", runs, ">=", 200, kind="correctness", source=src)
+        v.check("campaign_wall_s", round(wall_s, 1), "<=", 300.0,
+                source=f"{src}: within a few minutes (read as 5)")
+    return v.as_dict()
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=4)
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--kinds", help="comma-separated subset of " + ",".join(DETECTION))
     ap.add_argument("--quick", action="store_true", help="one seed, one moment")
+    ap.add_argument("--smoke", action="store_true",
+                    help="one run of each kind and expected outcome (of --quick's runs)")
     ap.add_argument("--out", help="also write the JSON (and per-run results) here")
     args = ap.parse_args(argv)
     kinds = set(args.kinds.split(",")) if args.kinds else None
     jobs = build_jobs(args.seeds, kinds, args.quick)
+    if args.smoke:
+        jobs = smoke_jobs(kinds)
     work = tempfile.mkdtemp(prefix="stewart-faults-")
     traj = os.path.join(work, "campaign.yaml")
     Path(traj).write_text(TRAJECTORY)
@@ -599,37 +682,27 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit("the fault-free baseline did not start: "
                          + "; ".join(r for b in bases for r in b["startup_refusals"]))
     bases = started
-    if len(bases) == 1:
-        bases = bases * 2
     base = bases[0]
-    p0, p1 = (np.array(b["plant_pose"])[: b["run_plant_cycles"]] for b in bases)
-    k = _table_start(bases[1]) - _table_start(bases[0])
-    a, b = (p0, p1[k:]) if k >= 0 else (p0[-k:], p1)
-    m = min(len(a), len(b))
-    repeat_mm = float(np.abs(a[:m, :3] - b[:m, :3]).max() * 1e3) if m else None
+    repeat_mm: float | None = None            # not shown unless both baselines ran
+    if len(bases) == 2:
+        p0, p1 = (np.array(b["plant_pose"])[: b["run_plant_cycles"]] for b in bases)
+        k = _table_start(bases[1]) - _table_start(bases[0])
+        a, b = (p0, p1[k:]) if k >= 0 else (p0[-k:], p1)
+        m = min(len(a), len(b))
+        repeat_mm = float(np.abs(a[:m, :3] - b[:m, :3]).max() * 1e3) if m else None
     results = [evaluate(o, base) for o in obs]
     kinds_out = aggregate(results)
     all_runs = results
-    goals = {
-        "every_run_started": all(k["runs_not_started"] == 0 for k in kinds_out.values()),
-        "every_fault_detected": all(k["missed"] == 0 for k in kinds_out.values()),
-        "every_expected_safe_stop": all(k["missing_stops"] == 0 for k in kinds_out.values()),
-        "no_unexpected_stop": all(k["unexpected_stops"] == 0 for k in kinds_out.values()),
-        "safe_within_10_cycles_of_detection": all(
-            (k["safe_after_detect_max"] is None or k["safe_after_detect_max"] <= 10)
-            and k["safe_never_reached"] == 0 for k in kinds_out.values()),
-        "no_leg_beyond_hard_limits": all((k["max_overtravel_m"] or 0.0) == 0.0
-                                         for k in kinds_out.values()),
-        "nothing_lost": all(k["rows_lost"] == 0 for k in kinds_out.values()),
-    }
+    verdict = judge(kinds_out, len(all_runs), wall, repeat_mm, args.smoke)
     report = {
+        "bench": "faults",
+        "smoke": args.smoke,
         "runs": len(all_runs),
         "wall_s": round(wall, 1),
         "jobs": args.jobs,
         "cpu_count": os.cpu_count(),
         "config_overrides": BASE_SETS,
-        "trajectory": "roll 3 deg / 1.5 Hz (0.1 s ramp-in), cut after 0.33 s; before it a "
-                      "0.2 s move from the rest pose 10 mm below home",
+        "trajectory": TRAJECTORY,           # cut after max_cycles table rows (move included)
         "max_cycles": MAX_CYCLES,
         "moments_sync": list(MOMENTS),
         "settle_s": SETTLE_S,
@@ -640,7 +713,6 @@ def main(argv: list[str] | None = None) -> int:
                                                     - np.min(base["plant_legs"]),
                                                     np.max(base["plant_legs"])
                                                     - base["soft"][1]))},
-        "goals": goals,
         "kinds": kinds_out,
         "run_wall_s_p50": _pct([r["wall_s"] for r in results if "wall_s" in r], 50),
         # the longest wall-clock pause between two SYNCs the rig handled during a run, over all
@@ -648,6 +720,7 @@ def main(argv: list[str] | None = None) -> int:
         "max_rig_gap_s": max((r["max_rig_gap_s"] for r in results
                               if r.get("max_rig_gap_s") is not None), default=None),
     }
+    report["verdict"] = verdict
     text = json.dumps(report, indent=2)
     print(text)
     if args.out:
