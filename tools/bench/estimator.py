@@ -35,16 +35,31 @@ the controllers start from and bound their estimates with the per-leg laws that
 then control) with one law per cylinder; ``nominal`` (``nominal_law``): the paper's one nominal
 law on every leg, whose moving band cannot follow the rig's per-cylinder spread (0.92-1.08).
 
+Verdict (tools/bench/README.md), judged on the first law (``identified``; the nominal law is
+reported, not judged: docs/control.md shows why its band cannot reach 5 %): every run ended
+normally; the payload moved every leg's true Fc by at least 25 % (issue 4: the case is valid);
+the fast estimator converged in each case; in each case it was at least 3x faster than the
+conservative one (issue 4): ``speedup``, or, where the conservative estimate never came within
+the tolerance, ``speedup_lower_bound`` (then the speedup is at least that); the offset start's
+Fc was not clipped by the estimator's bounds. Lockstep runs are deterministic, so every goal is a
+correctness goal.
+
+``--smoke``: the same two cases through the same code, shortened: the identified law only, a copy
+of the heave trajectory with one evaluated period and 0.5 s ramps, a 1 s move to the start
+(``run.move_to_start_s=1``), the payload 1 s into the evaluation window (t = 2.7 s), so 4 s are
+evaluated after it; four runs of about 8 s of rig time, two at a time (about 15 s).
+
     .venv/bin/python tools/bench/estimator.py                 # RJTSC vs RJSC, both cases
     .venv/bin/python tools/bench/estimator.py --conservative PIDJSC
+    .venv/bin/python tools/bench/estimator.py --smoke
 """
 
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import math
+import shutil
 import sys
 import tempfile
 import time
@@ -56,6 +71,9 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from _verdict import Verdict  # noqa: E402
 
 BASE_SETS = ["run.lockstep=true"]
 
@@ -65,6 +83,7 @@ def _run(controller: str, case: str, args_d: dict[str, Any]) -> dict[str, Any]:
     import stewart_hil.control.laws as laws
     from stewart_hil.config import load_config
     from stewart_hil.runtime.loop import RunOptions
+    from stewart_hil.runtime.record import read_rows
     from stewart_hil.runtime.sim import simulate
 
     cfg = load_config(args_d.get("config"), sets=BASE_SETS + list(args_d["set"]))
@@ -127,15 +146,12 @@ def _run(controller: str, case: str, args_d: dict[str, Any]) -> dict[str, Any]:
     try:
         res = simulate(cfg, RunOptions(trajectory=args_d["trajectory"], controller=controller,
                                        lockstep=True, out_dir=out, plots=False,
-                                       handle_signals=False, fault_hook=hook),
+                                       handle_signals=False, fault_hook=hook, text=False),
                        echo=lambda s: None, rig_hook=rig_hook)
     finally:
         laws.make_controller = orig_make
     wall = time.perf_counter() - t0
-    with open(out / "run.csv", newline="") as fh:
-        rd = csv.reader(fh)
-        head = next(rd)
-        data = np.array([[float(x) if x != "" else math.nan for x in r] for r in rd])
+    head, data = read_rows(out)              # the run's record (run.bin)
     col = {c: i for i, c in enumerate(head)}
     law = box["rig"].plant.law
     return {
@@ -280,7 +296,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--fast", default="RJTSC")
     p.add_argument("--conservative", default="RJSC")
     p.add_argument("--payload-kg", type=float, default=100.0)
-    p.add_argument("--change-s", type=float, default=7.2,
+    p.add_argument("--change-s", type=float, default=CHANGE_S,
                    help="time of the payload change since the loop's start (default: 3 s into "
                         "the heave evaluation window: move 2 s, hold 0.2 s, ramp-in 2 s)")
     p.add_argument("--offset", type=float, default=0.30)
@@ -306,19 +322,55 @@ def main(argv: list[str] | None = None) -> int:
                         "estimates with, in order; the first gives the top-level keys "
                         "(default identified,nominal)")
     p.add_argument("--out", default=None, help="keep the runs' records here")
+    p.add_argument("--smoke", action="store_true",
+                   help="the identified law only, a shortened heave run (see the docstring)")
     args = p.parse_args(argv)
+    if args.smoke:
+        args.laws = args.laws.split(",")[0]
+        args.set = ["run.move_to_start_s=1.0"] + list(args.set)
+        if args.change_s == CHANGE_S:
+            args.change_s = SMOKE_CHANGE_S
     out = args.out or tempfile.mkdtemp(prefix="stewart-est-")
-    trajectory = args.trajectory
-    if args.periods is not None:     # a copy of the trajectory file with more periods
-        import yaml
+    try:
+        res = _main(p, args, out)
+    finally:
+        if args.out is None:
+            shutil.rmtree(out, ignore_errors=True)
+    print(json.dumps(res, indent=1, allow_nan=False, default=_jsonable))
+    return 0
 
-        src = Path(trajectory) if Path(trajectory).suffix else \
-            ROOT / "config" / "trajectories" / f"{trajectory}.yaml"
-        doc = yaml.safe_load(src.read_text())
-        doc["trajectory"]["periods"] = int(args.periods)
-        trajectory = str(Path(out) / f"{src.stem}-{args.periods}p.yaml")
-        Path(out).mkdir(parents=True, exist_ok=True)
-        Path(trajectory).write_text(yaml.safe_dump(doc))
+
+#: the payload's moment (s since the loop's start): 3 s into the heave evaluation window (move
+#: 2 s, hold 0.2 s, ramp-in 2 s); smoke: 1 s into it (move 1 s, hold 0.2 s, ramp-in 0.5 s)
+CHANGE_S = 7.2
+SMOKE_CHANGE_S = 2.7
+#: the smoke run's trajectory: heave with these timing keys changed
+SMOKE_TIMING = {"periods": 1, "ramp_in_s": 0.5, "ramp_out_s": 0.5, "hold_end_s": 0.1}
+
+
+def _trajectory_copy(name: str, out: str, changes: dict[str, Any]) -> str:
+    """A copy of trajectory ``name`` (a file or a name under config/trajectories) with some
+    timing keys changed, in ``out``; returns its path."""
+    import yaml
+
+    src = Path(name) if Path(name).suffix else \
+        ROOT / "config" / "trajectories" / f"{name}.yaml"
+    doc = yaml.safe_load(src.read_text())
+    doc["trajectory"].update(changes)
+    tag = "-".join(f"{k}{v}" for k, v in changes.items())
+    path = Path(out) / f"{src.stem}-{tag}.yaml"
+    Path(out).mkdir(parents=True, exist_ok=True)
+    path.write_text(yaml.safe_dump(doc))
+    return str(path)
+
+
+def _main(p: argparse.ArgumentParser, args: argparse.Namespace, out: str) -> dict[str, Any]:
+    trajectory = args.trajectory
+    changes: dict[str, Any] = dict(SMOKE_TIMING) if args.smoke else {}
+    if args.periods is not None:     # a copy of the trajectory file with more periods
+        changes["periods"] = int(args.periods)
+    if changes:
+        trajectory = _trajectory_copy(trajectory, out, changes)
     laws = [x for x in args.laws.split(",") if x]
     if not laws or any(x not in ("identified", "nominal") for x in laws):
         p.error("--laws: a list of identified, nominal")
@@ -333,6 +385,11 @@ def main(argv: list[str] | None = None) -> int:
             "the nominal law of config/cylinder.yaml (paper 4.1) on every leg")
     first = results[laws[0]]
     res = {k: v for k, v in first.items()}
+    res["smoke"] = args.smoke
+    res["laws"] = laws
+    res["trajectory_timing_changes"] = changes
+    res["set"] = list(args.set)
+    res["records"] = out if args.out else None
     for law in laws[1:]:
         r = results[law]
         res[f"{law}_law"] = {k: r.get(k) for k in (
@@ -342,8 +399,39 @@ def main(argv: list[str] | None = None) -> int:
             "fast_convergence_s", "conservative_convergence_s", "speedup",
             "speedup_lower_bound")}
         res[f"{law}_law"]["details"] = {c: r.get(c) for c in ("load_change", "initial_offset")}
-    print(json.dumps(res, indent=1, allow_nan=False, default=_jsonable))
-    return 0
+    res["verdict"] = _verdict(first, args, laws[0])
+    return res
+
+
+def _verdict(r: dict[str, Any], args: argparse.Namespace, law: str) -> dict[str, Any]:
+    """Issue 4's goals on the first law's results."""
+    v = Verdict(args.smoke)
+    goal = float(r["speedup_goal"])
+    cases = [c for c in ("load_change", "initial_offset") if c in r]
+    runs = [d for c in cases for d in r[c]["details"].values()]
+    v.check("runs_ended_normally", sum(d["exit_code"] != 0 for d in runs), "==", 0,
+            kind="correctness", source="every lockstep run ended without a safe stop")
+    if "load_change" in r:
+        fc = r["load_change"]["details"][args.fast]["true_fc_change_pct"]
+        v.check("payload_moves_true_fc_pct", min(fc), ">=", 25.0, kind="correctness",
+                source="issue 4: the load change moves every leg's true Fc by >= 25 %")
+    for c in cases:
+        s = r[c]
+        v.check(f"{c}_fast_converged_s", s["fast_convergence_s"], "<=",
+                s["details"][args.fast]["evaluated_until_s_after_event"] - args.min_hold_s,
+                kind="correctness",
+                source=f"{args.fast} within {100 * args.tol:g} % of every leg's true Fc "
+                       f"and staying there ({law} law)")
+        sp = s["speedup"] if s["speedup"] is not None else s["speedup_lower_bound"]
+        v.check(f"{c}_speedup", sp, ">=", goal, kind="correctness",
+                source=f"issue 4: {args.fast} >= {goal:g}x faster than {args.conservative} "
+                       f"to {100 * args.tol:g} % (a lower bound where {args.conservative} never "
+                       f"got there)")
+    if "initial_offset" in r:
+        clipped = r["initial_offset"]["details"][args.fast]["start_clipped_by_bounds"]["fc"]
+        v.check("initial_offset_fc_not_clipped", not clipped, "==", True, kind="correctness",
+                source="the offset start is what it says: Fc +30 % within its bounds")
+    return v.as_dict()
 
 
 def _measure(args: argparse.Namespace, config: str | None, trajectory: str, out: str
@@ -411,7 +499,6 @@ def _measure(args: argparse.Namespace, config: str | None, trajectory: str, out:
         res["load_change"] = lc
     if "initial_offset" in cases:
         res["initial_offset"] = summary("initial_offset")
-    res["records"] = out
     return res
 
 
