@@ -121,6 +121,11 @@ class HandlerMeter:
         return bool(self._bus.set_handler(metered))
 
 
+def handler_ns(meter: HandlerMeter | None) -> tuple[int, int]:
+    """The rig handler's CPU so far (ns): in the master's thread, elsewhere."""
+    return (0, 0) if meter is None else (meter.in_main_ns, meter.elsewhere_ns)
+
+
 def bad_frames(hw: DriveInterface, rig: Any) -> int:
     """Frames either side could not use so far (unknown COB-ID, wrong length, handler or send
     errors)."""
@@ -180,8 +185,11 @@ def one_run(interface: str, channel: str, cycles: int, warmup: int, tmp: Path) -
     kp, kd, f_max = 1.0e5, 3.0e3, 1500.0
     rig_bus = can.Bus(interface=interface, channel=channel)
     master_bus = can.Bus(interface=interface, channel=channel)
-    meter = HandlerMeter(rig_bus, threading.get_ident())
-    rig = Rig(cfg, meter, lockstep=True)  # type: ignore[arg-type]
+    # the rig's handler is timed where the bus takes one (inprocess); on others the rig has
+    # its own receive thread, whose CPU clock is read instead
+    meter = HandlerMeter(rig_bus, threading.get_ident()) \
+        if callable(getattr(rig_bus, "set_handler", None)) else None
+    rig = Rig(cfg, meter or rig_bus, lockstep=True)  # type: ignore[arg-type]
     rig.start()
     hw = DriveInterface(cfg, bus=master_bus, log_path=tmp / f"can-{interface}", echo=None)
     try:
@@ -194,7 +202,7 @@ def one_run(interface: str, channel: str, cycles: int, warmup: int, tmp: Path) -
         with hw.cyclic():
             for phase, n in (("warmup", warmup), ("timed", cycles)):
                 bad0 = bad_frames(hw, rig)
-                r0, h0, e0 = rig.cpu_time_s(), meter.in_main_ns, meter.elsewhere_ns
+                r0, (h0, e0) = rig.cpu_time_s(), handler_ns(meter)
                 p0 = rig.accounts()["plant"]
                 k0 = children_cpu_s()
                 a0 = time.process_time()
@@ -221,8 +229,9 @@ def one_run(interface: str, channel: str, cycles: int, warmup: int, tmp: Path) -
                 ctl = time.thread_time() - c0
                 proc = time.process_time() - a0
                 k1 = children_cpu_s()
-                rig_in_main = (meter.in_main_ns - h0) * 1e-9
-                rig_elsewhere = (meter.elsewhere_ns - e0) * 1e-9
+                h1, e1 = handler_ns(meter)
+                rig_in_main = (h1 - h0) * 1e-9
+                rig_elsewhere = (e1 - e0) * 1e-9
                 rig_thread = rig.cpu_time_s() - r0      # includes handler calls it ran itself
                 plant = rig.accounts()["plant"] - p0
                 if phase == "timed":
