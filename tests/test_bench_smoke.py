@@ -98,7 +98,8 @@ def run_smoke(bench: Bench, cwd: Path) -> tuple[dict[str, Any], float]:
     """Run the bench; returns its one JSON object and the wall time."""
     t0 = time.perf_counter()
     p = subprocess.run([sys.executable, str(BENCH_DIR / f"{bench.name}.py"), *bench.args],
-                       cwd=cwd, capture_output=True, text=True, timeout=bench.timeout_s)
+                       cwd=cwd, capture_output=True, text=True, timeout=bench.timeout_s,
+                       check=False)
     wall = time.perf_counter() - t0
     tail = p.stderr.strip().splitlines()[-15:]
     assert p.returncode == 0, f"{bench.name} exited {p.returncode}:\n" + "\n".join(tail)

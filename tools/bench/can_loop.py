@@ -68,22 +68,23 @@ import sys
 import tempfile
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-import can  # noqa: E402
-import numpy as np  # noqa: E402
+import can
+import numpy as np
+from _verdict import Verdict
 
-from _verdict import Verdict  # noqa: E402
-from stewart_hil.bus import DriveInterface, compute_budget  # noqa: E402
-from stewart_hil.bus.pdo import SYNC_COB_ID, PdoLayout  # noqa: E402
-from stewart_hil.bus.trace import SPOOL, SPOOL_RX  # noqa: E402
-from stewart_hil.config import load_config  # noqa: E402
-from stewart_hil.model import Model, inverse_kinematics, joint_space_terms  # noqa: E402
+from stewart_hil.bus import DriveInterface, compute_budget
+from stewart_hil.bus.pdo import SYNC_COB_ID, PdoLayout
+from stewart_hil.bus.trace import SPOOL, SPOOL_RX
+from stewart_hil.config import load_config
+from stewart_hil.model import Model, inverse_kinematics, joint_space_terms
 
 MAX_LEG_ERROR_MM = 2.0       # tests/test_bus_rig.py: holds home within 2 mm per leg
 
@@ -303,7 +304,7 @@ def via_vm(cycles: int, warmup: int) -> dict[str, Any]:
     vm = ROOT / "tools" / "vcan-vm"
     cmd = [str(vm), sys.executable, str(Path(__file__).resolve()), "--only-vcan",
            "--cycles", str(cycles), "--warmup", str(warmup), "--repeats", "1"]
-    p = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
+    p = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, check=False)
     for line in reversed(p.stdout.splitlines()):
         if line.startswith("{"):
             return json.loads(line)

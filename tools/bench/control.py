@@ -21,7 +21,6 @@ import json
 import platform
 import sys
 import time
-
 from pathlib import Path
 from typing import Any
 
@@ -29,7 +28,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from _verdict import Verdict  # noqa: E402
+from _verdict import Verdict
+
 from stewart_hil.config import load_config
 from stewart_hil.control import make_controller
 from stewart_hil.model import Model

@@ -73,7 +73,7 @@ ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from _verdict import Verdict  # noqa: E402
+from _verdict import Verdict
 
 BASE_SETS = ["run.lockstep=true"]
 

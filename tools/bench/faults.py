@@ -38,9 +38,9 @@ limits, nothing lost, the two fault-free baselines identical (lockstep is determ
 at least 200 runs within a few minutes (read as 5). The 10-cycle goal is judged over every
 kind, bus-off included, which the master cannot make safe (nothing it sends arrives): it fails
 there with the default drive watchdog (12 periods, docs/safety.md); bus-off is judged on its own
-against the drives' watchdog (``busoff_safe_by_drive_watchdog``). ``--smoke``: one run of each kind and
-expected outcome (13 runs and the two baselines, about 15 s); the campaign's size and wall
-time are then not judged, every other goal is, on those runs.
+against the drives' watchdog (``busoff_safe_by_drive_watchdog``). ``--smoke``: one run of each
+kind and expected outcome (13 runs and the two baselines, about 15 s); the campaign's size and
+wall time are then not judged, every other goal is, on those runs.
 """
 
 from __future__ import annotations
@@ -52,7 +52,6 @@ import math
 import multiprocessing
 import os
 import shutil
-import statistics
 import sys
 import tempfile
 import time
@@ -65,7 +64,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from _verdict import Verdict  # noqa: E402
+from _verdict import Verdict
 
 # The campaign's configuration (on top of the defaults), and why:
 BASE_SETS = [

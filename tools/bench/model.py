@@ -36,17 +36,18 @@ import math
 import statistics
 import sys
 import time
-
-import numpy as np
-
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from _verdict import Verdict  # noqa: E402
-from stewart_hil.config import load_config  # noqa: E402
-from stewart_hil.model import (  # noqa: E402
+from _verdict import Verdict
+
+from drives.plant import PlatformPlant
+from stewart_hil.config import load_config
+from stewart_hil.model import (
     ForwardKinematicsTracker,
     Model,
     coriolis_matrix,
@@ -58,8 +59,6 @@ from stewart_hil.model import (  # noqa: E402
     leg_lengths,
     mass_matrix,
 )
-
-from drives.plant import PlatformPlant  # noqa: E402
 
 #: the run loop's tracker settings (stewart_hil/runtime/loop.py)
 FK_TRACKER_TOL = 1e-10
