@@ -29,6 +29,8 @@ listed too).
   rig installs) plus its timer thread's CPU (``pthread_getcpuclockid``, ``Rig.cpu_time_s``). Of
   it, ``rig_plant_us_per_cycle`` is the plant's advance (wall time, the rig's own account,
   ``Rig.accounts``). On a bus without handlers (socketcan) the rig's receive thread's CPU.
+- ``rig_in_master_thread``: the rig handled its frames inside the master's send() (it
+  installed a handler) and none of the timed cycles' handler calls ran in another thread.
 - ``log_writer_cpu_us_per_cycle``: CPU of this process's child processes (the CAN log's spool
   writer, stewart_hil.spool) per cycle, from /proc (10 ms ticks: coarse on short runs); not
   part of the master's figure.
@@ -391,7 +393,8 @@ def main() -> int:
         "rig_cpu_us_per_cycle": round(med["rig_cpu_us_per_cycle"], 1),
         "rig_thread_us_per_cycle": round(med["rig_thread_us_per_cycle"], 1),
         "rig_plant_us_per_cycle": round(med["rig_plant_us_per_cycle"], 1),
-        "rig_in_master_thread": all(x["synchronous"] for x in rs),
+        "rig_in_master_thread": all(x["synchronous"] and x["rig_handler_elsewhere_us_per_cycle"]
+                                    == 0.0 for x in rs),
         "log_writer_cpu_us_per_cycle": _r(med["log_writer_cpu_us_per_cycle"]),
         "bus_load_default": round(compute_budget(cfg).fraction, 4),
         "period_s": period,
