@@ -61,6 +61,12 @@ BENCHES: list[Bench] = [
                        "bus-off is made safe by the drives' own watchdog, 12 periods after the "
                        "detection with the default drive.sync_timeout_periods (docs/safety.md); "
                        "busoff_safe_by_drive_watchdog judges that"}),
+    Bench("sim", 150, finite=(
+        "realtime_factor", "cycles_per_s", "parts_us.*", "overhead_ratio", "cpu_us_per_cycle",
+        "compare_wall_s", "rss_growth_mb_per_hour", "close_s_per_hour")),
+    Bench("loop", 150, finite=(
+        "platform.lateness_p99_us", "inprocess.lateness_p99_us", "two_process.lateness_p99_us",
+        "two_process.tpdo_latency_p99_us", "two_process.interface_ping_pong_us.p50")),
     Bench("estimator", 150, finite=(
         "fast_convergence_s", "initial_offset.fast_convergence_s",
         "load_change.details.*.true_fc_change_pct.*",
@@ -68,7 +74,7 @@ BENCHES: list[Bench] = [
 ]
 
 #: scripts of tools/bench/ not (yet) in BENCHES: being rewritten elsewhere (issue 13)
-NOT_YET_LISTED = {"loop", "sim", "campaign"}
+NOT_YET_LISTED = {"campaign"}
 
 VERDICT_KEYS = {"smoke", "goals", "passed", "not_judged", "failed", "ok"}
 GOAL_KEYS = {"measured", "op", "target", "kind", "source", "stretch"}

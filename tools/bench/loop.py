@@ -71,6 +71,9 @@ from stewart_hil.config import load_config  # noqa: E402
 from stewart_hil.runtime.record import percentiles  # noqa: E402
 from stewart_hil.transport import free_ports  # noqa: E402
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _verdict import Verdict  # noqa: E402
+
 EXE = Path(sys.executable).with_name("stewart-hil")
 INTERFACE = "udp_loopback"
 INTERFACE_WHY = (
@@ -427,39 +430,41 @@ def verdict(result: dict[str, Any], smoke: bool) -> dict[str, Any]:
     against the platform case of the same run (no cycle later than T/2 where the platform has
     none, lateness p99 within the platform's + 150 us), its master process <= 300 us of CPU per
     cycle, TPDO latency p99 <= 400 us, and the inprocess case running its whole time."""
+    v = Verdict(smoke=smoke)
     plat = result.get("platform") or {}
     two = result.get("two_process") or {}
     inp = result.get("inprocess") or {}
-    goals: dict[str, dict[str, Any]] = {}
+    src = "issue 13"
 
-    def judge(name: str, value: Any, goal: str, passed: bool | None) -> None:
-        goals[name] = {"goal": goal, "value": value,
-                       "judged": passed is not None and not smoke,
-                       "passed": None if smoke else passed}
+    def goal(name: str, measured: Any, op: str, target: Any, why: str | None = None,
+             kind: str = "performance") -> None:
+        if smoke or why is not None:
+            v.not_judged(name, op, target, why or "smoke: 2 s per case", measured=measured,
+                         kind=kind, source=src)
+        else:
+            v.check(name, measured, op, target, kind=kind, source=src)
 
     if two and plat:
         pl = plat.get("late_cycles")
-        judge("two_process.late_cycles", two.get("late_cycles"),
-              "0 where the platform has 0" if pl == 0 else f"platform has {pl}: not judged",
-              (two.get("late_cycles") == 0) if pl == 0 and two.get("late_cycles") is not None
-              else None)
-        p99, pp99 = two.get("lateness_p99_us"), plat.get("lateness_p99_us")
-        judge("two_process.lateness_p99_us", p99, f"<= platform {pp99} + 150",
-              (p99 <= pp99 + 150.0) if p99 is not None and pp99 is not None else None)
+        goal("two_process.late_cycles", two.get("late_cycles"), "==", 0,
+             None if pl == 0 else f"the platform itself had {pl} late cycles")
+        pp99 = plat.get("lateness_p99_us")
+        goal("two_process.lateness_p99_us", two.get("lateness_p99_us"), "<=",
+             None if pp99 is None else pp99 + 150.0,
+             None if pp99 is not None else "no platform figure")
     if two:
-        cpu = two.get("master_process_cpu_us_per_cycle")
-        judge("two_process.master_process_cpu_us_per_cycle", cpu, "<= 300",
-              cpu <= 300.0 if cpu is not None else None)
-        lat = two.get("tpdo_latency_p99_us")
-        judge("two_process.tpdo_latency_p99_us", lat, "<= 400",
-              lat <= 400.0 if lat is not None else None)
+        goal("two_process.master_process_cpu_us_per_cycle",
+             two.get("master_process_cpu_us_per_cycle"), "<=", 300.0)
+        goal("two_process.tpdo_latency_p99_us", two.get("tpdo_latency_p99_us"), "<=", 400.0)
     if inp:
         req = result.get("cycles_requested")
-        ran = inp.get("stop_reason") == f"cycle limit ({req} cycles)" or \
-            inp.get("stop_reason") == "end of motion"
-        judge("inprocess.whole_run", inp.get("stop_reason"), "runs its whole time", ran)
-    judged = [g["passed"] for g in goals.values() if g["judged"]]
-    return {"smoke": smoke, "goals": goals, "ok": None if smoke else all(judged)}
+        ran = inp.get("stop_reason") in (f"cycle limit ({req} cycles)", "end of motion")
+        goal("inprocess.whole_run", ran, "==", True)
+    for name, case in (("inprocess", inp), ("two_process", two)):
+        if case:
+            v.check(f"{name}.drives_disabled_at_the_end", case.get("drives_disabled"), "==",
+                    True, kind="correctness", source=src)
+    return v.as_dict()
 
 
 if __name__ == "__main__":

@@ -57,8 +57,10 @@ from typing import Any
 
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import numpy as np  # noqa: E402
+from _verdict import Verdict  # noqa: E402
 
 EXE = Path(sys.executable).with_name("stewart-hil")
 GOALS = {"realtime_factor": (">=", 5.0), "overhead_ratio": ("<=", 1.15),
@@ -91,6 +93,7 @@ def sim_runs(work: Path, repeats: int, cycles: int | None) -> list[dict[str, Any
         rj = json.loads((out / "run.json").read_text())
         tm = rj["timing"]
         runs.append({"wall_s": wall, "cycles": tm["cycles"], "loop_wall_s": tm["loop_wall_s"],
+                     "ended_normally": rj.get("exit_code") == 0 and not rj.get("fault"),
                      "realtime_factor": tm["cycles"] * tm["period_s"] / tm["loop_wall_s"],
                      "parts_us": tm["parts_us"], "overhead_ratio": tm["overhead_ratio"],
                      "cpu_us_per_cycle": tm.get("loop_cpu_s", math.nan) / tm["cycles"] * 1e6,
@@ -101,8 +104,11 @@ def sim_runs(work: Path, repeats: int, cycles: int | None) -> list[dict[str, Any
 
 def compare_wall(work: Path, smoke: bool) -> float:
     args = _cmd() + ["compare", "--out", str(work / "cmp")]
-    if smoke:
-        args += ["--controllers", "RJTSC", "--motions", "roll", "--set",
+    if smoke:                                   # one law on one short roll motion
+        short = work / "roll-short.yaml"
+        short.write_text("trajectory:\n  periods: 1\n  ramp_in_s: 0.2\n  ramp_out_s: 0.2\n"
+                         "  sines:\n    - {dof: roll, amplitude: 3.0, frequency_hz: 1.0}\n")
+        args += ["--controllers", "RJTSC", "--motions", str(short), "--set",
                  "run.move_to_start_s=0.5"]
     t0 = time.perf_counter()
     p = subprocess.run(args, cwd=work, env=_env(), capture_output=True, text=True)
@@ -163,22 +169,25 @@ def long_run(work: Path, seconds: float, tag: str) -> dict[str, Any]:
 
 
 def verdict(res: dict[str, Any], smoke: bool) -> dict[str, Any]:
-    out: dict[str, Any] = {"smoke": smoke, "goals": {}, "ok": True}
+    """Issue 13's goals for these figures (tools/bench/_verdict.py); a smoke run's tiny runs
+    show that the code paths work, their speed is not judged."""
+    v = Verdict(smoke=smoke)
     for key, (op, goal) in GOALS.items():
-        v = res.get(key)
-        judged = not smoke and v is not None and math.isfinite(float(v))
-        passed = (v >= goal if op == ">=" else v <= goal) if judged else None
-        out["goals"][key] = {"goal": f"{op} {goal:g}", "value": v, "judged": judged,
-                             "passed": passed}
-        if key in STRETCH and judged:
-            out["goals"][key]["stretch"] = f">= {STRETCH[key]:g}"
-            out["goals"][key]["stretch_passed"] = v >= STRETCH[key]
-        if judged and not passed:
-            out["ok"] = False
-    if smoke:
-        out["ok"] = None
-        out["note"] = "smoke: tiny runs; the code paths ran, the speed goals are not judged"
-    return out
+        if smoke:
+            v.not_judged(key, op, goal, "smoke: tiny runs", measured=res.get(key),
+                         source="issue 13")
+        else:
+            v.check(key, res.get(key), op, goal, source="issue 13")
+    for key, goal in STRETCH.items():
+        if smoke:
+            v.not_judged(f"{key}_stretch", ">=", goal, "smoke: tiny runs",
+                         measured=res.get(key), source="issue 13", stretch=True)
+        else:
+            v.check(f"{key}_stretch", res.get(key), ">=", goal, source="issue 13", stretch=True)
+    runs = res.get("runs") or []
+    v.check("every_sim_run_ended_normally", all(r.get("ended_normally") for r in runs), "==",
+            True, kind="correctness", source="issue 13")
+    return v.as_dict()
 
 
 def main(argv: list[str] | None = None) -> int:
