@@ -12,6 +12,7 @@ import sys
 from typing import Callable, Sequence
 
 from stewart_hil.errors import StewartError
+from stewart_hil.extras import RIG_MODULES, require_rig, rig_missing
 
 Handler = Callable[[argparse.Namespace], int]
 
@@ -46,7 +47,8 @@ def load(args: argparse.Namespace):  # -> Config
 
 
 def cmd_model_check(args: argparse.Namespace) -> int:
-    """Print the home pose, leg lengths and the plant's speed: a quick health check."""
+    """Print the configuration directory in use, the home pose, leg lengths and the plant's
+    speed: a quick health check."""
     import numpy as np
 
     from stewart_hil.model import Model, inverse_kinematics, joint_space_terms
@@ -55,6 +57,7 @@ def cmd_model_check(args: argparse.Namespace) -> int:
     model = Model.from_config(cfg)
     ik = inverse_kinematics(model, np.zeros(6))
     terms = joint_space_terms(model, np.zeros(6), np.zeros(6))
+    print(f"configuration    {cfg.root}")
     print(f"home height      {model.home_height:.4f} m")
     print("leg lengths      " + " ".join(f"{v:.4f}" for v in ik.lengths) + " m")
     print("static leg load  " + " ".join(f"{v:.1f}" for v in terms.G1) + " N")
@@ -79,9 +82,10 @@ def cmd_model_check(args: argparse.Namespace) -> int:
 
 
 def cmd_rig(args: argparse.Namespace) -> int:
+    cfg = load(args)
+    require_rig()
     from drives.rig import run_rig
 
-    cfg = load(args)
     _check_eds(cfg)       # a malformed EDS is one line, before any bus is opened
     return run_rig(cfg, cfg["can"]["interface"], cfg["can"]["channel"],
                    single_cylinder=args.single_cylinder, lockstep=args.lockstep) or 0
@@ -162,7 +166,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def cmd_sim(args: argparse.Namespace) -> int:
-    """The same run with the virtual rig in this process over python-can's virtual bus."""
+    """The same run with the virtual rig in this process over the inprocess bus."""
     from stewart_hil.runtime.loop import print_summary
     from stewart_hil.runtime.sim import simulate
 
@@ -171,6 +175,7 @@ def cmd_sim(args: argparse.Namespace) -> int:
     args.set = list(args.set) + ["can.commissioning=write"]
     cfg = load(args)
     opts = _run_opts(args, lockstep_default=True)
+    require_rig()
     _check_eds(cfg)
     bus_wrap, rig_hook, wrappers = _sim_faults(cfg, args, opts)
     try:
@@ -195,6 +200,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     from stewart_hil.trajectory import load_trajectory
 
     cfg = load(args)
+    require_rig()
     ctrls = tuple(c.strip() for c in args.controllers.split(",")) if args.controllers \
         else CONTROLLERS
     mots = tuple(m.strip() for m in args.motions.split(",")) if args.motions else MOTIONS
@@ -368,10 +374,48 @@ def _setup_identify(p: argparse.ArgumentParser) -> None:
 _register("identify-friction",
           "identify the cylinder friction law on the single-cylinder rig (paper 4.1)",
           _setup_identify, "stewart_hil.identify.cli:cmd_identify_friction")
-_register("model-check", "print the home pose, leg lengths, static loads and plant speed",
+_register("model-check", "print the configuration directory, the home pose, leg lengths, "
+          "static loads and plant speed",
           _setup_none, "stewart_hil.cli:cmd_model_check")
 _register("rig", "run the virtual rig: six emulated CiA 402 drives on the plant",
           _setup_rig, "stewart_hil.cli:cmd_rig")
+
+
+def _setup_export(p: argparse.ArgumentParser) -> None:
+    p.add_argument("run_dir", metavar="RUN_DIR", help="a run directory (run.bin, can.*.spool)")
+    p.add_argument("--can", choices=("asc", "log", "blf", "none"), default="asc",
+                   help="the CAN log's format (default asc; none: no CAN log)")
+    p.add_argument("--no-csv", action="store_true", help="do not write run.csv")
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    """run.csv from run.bin and the CAN log from its spool: the text forms a run longer than
+    run.record.text_max_s does not write at close (also after a killed run)."""
+    from pathlib import Path
+
+    from stewart_hil.bus.trace import SPOOL_SUFFIX, convert_spool
+    from stewart_hil.errors import ConfigError
+    from stewart_hil.runtime.record import export_csv
+
+    d = Path(args.run_dir)
+    if not (d / "run.bin").is_file() or not (d / "run.columns.json").is_file():
+        raise ConfigError(str(d), "", "not a run directory: run.bin or run.columns.json missing")
+    if not args.no_csv:
+        print(export_csv(d))
+    if args.can != "none":
+        spools = sorted(d.glob(f"*{SPOOL_SUFFIX}"))
+        if not spools:
+            print(f"stewart-hil export: {d}: no CAN spool (the log was written at close)",
+                  file=sys.stderr)
+        for sp in spools:
+            base = sp.name[:-len(SPOOL_SUFFIX)]
+            stem = base.rsplit(".", 1)[0] if base.endswith((".asc", ".log", ".blf")) else base
+            print(convert_spool(sp, args.can, out=sp.with_name(stem)))
+    return 0
+
+
+_register("export", "write run.csv and the CAN log of a run directory from its binary record",
+          _setup_export, "stewart_hil.cli:cmd_export")
 
 
 # -- `stewart-hil drives scan|check|configure` (deployment to real drives: docs/hardware.md) ----
@@ -439,6 +483,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(_resolve(args._target)(args) or 0)
     except StewartError as exc:
         print(f"stewart-hil {args.command}: {exc}", file=sys.stderr)
+        return 2
+    except ModuleNotFoundError as exc:  # a path to the rig that require_rig() does not guard
+        if exc.name not in RIG_MODULES:
+            raise
+        print(f"stewart-hil {args.command}: {rig_missing(exc.name)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"stewart-hil {args.command}: interrupted", file=sys.stderr)

@@ -128,3 +128,23 @@ def test_a_period_too_long_for_the_cutoff_gives_no_high_pass_figures(cfg):
     rows = middle(np.ones(n, dtype=bool), 0.5)
     assert q["force_peak_n"] == pytest.approx(float(np.max(np.abs(u[rows]))))
     assert q["samples"] == 200 and q["cutoff_hz"] == 30.0
+
+
+def test_window_samples_gather_blocks_and_stay_bounded(cfg):
+    from stewart_hil.runtime.quality import WindowSamples
+
+    n = 2000
+    t = _t(n)
+    u = 20.0 * np.sin(2 * math.pi * 65.0 * t)[:, None] * np.ones(6)
+    y = np.zeros_like(u)
+    ws = WindowSamples(cfg)
+    for a in range(0, n, 256):                       # the runtime's blocks
+        ws.update(u[a:a + 256], y[a:a + 256])
+    whole = run_force_quality(cfg, u, y, np.ones(n, dtype=bool))
+    got = ws.result(cfg)
+    assert got["force_hf_rms_n"] == whole["force_hf_rms_n"] and got["window_rows_dropped"] == 0
+    small = WindowSamples(cfg.with_overrides(["quality.max_window_s=1.0"]))   # 636 rows
+    small.update(u, y)
+    r = small.result(cfg)
+    assert small.rows == 636 and r["window_rows_dropped"] == n - 636 and r["samples"] == 318
+    assert WindowSamples(cfg).result(cfg) is None

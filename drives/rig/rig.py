@@ -34,7 +34,7 @@ from numpy.typing import ArrayLike, NDArray
 from drives.cia402.drive import Drive
 from drives.cia402.od import load_dictionary
 from stewart_hil import cia402
-from stewart_hil.units import Scaling
+from stewart_hil.units import INT32_MAX, Scaling
 
 if TYPE_CHECKING:
     from stewart_hil.config.loader import Config
@@ -90,13 +90,14 @@ class Rig:
                 plant = PlatformPlant(cfg)
         self.plant = plant
         self.scaling = Scaling.from_config(cfg)
+        self._l0 = float(self.scaling.length_at_zero_m)
+        self._mpc = float(self.scaling.metres_per_count)
         self.velocity_noise = float(cfg["rig"]["velocity_noise_mps"])
         self._rng = np.random.default_rng(int(cfg["rig"]["seed"]))
         self._clock = clock
         self.lock = threading.RLock()
         eds = cfg.path("drive.eds")
         self.drives: list[Drive] = []
-        self._msgs: dict[int, can.Message] = {}
         for n in self.node_ids:
             d = Drive(n, cfg, self._send, dictionary=load_dictionary(eds, n), clock=clock,
                       lockstep=lockstep, profile=profile)
@@ -119,19 +120,20 @@ class Rig:
         self._thread: threading.Thread | None = None
         self._send_errors = 0
         self._cpu_total = 0.0
+        #: frames are handled in the sender's thread (set by start())
+        self.synchronous = False
+        #: seconds spent in the bus handler (synchronous mode: drives, plant, the rig's own
+        #: dispatch; all inside the senders' calls) and in the plant's advance alone
+        self.handler_s = 0.0
+        self.plant_s = 0.0
+        self._last_frames = -math.inf
 
     # -- transmit ----------------------------------------------------------------------------
 
     def _send(self, cob_id: int, data: bytes) -> None:
-        # One reusable Message per COB-ID (every python-can backend copies or serialises it in
-        # send()). Its data is left as immutable bytes: the virtual bus deep-copies each frame
-        # per receiver, and a bytes payload copies in half the time of a bytearray.
-        msg = self._msgs.get(cob_id)
-        if msg is None:
-            msg = self._msgs[cob_id] = can.Message(arbitration_id=cob_id, is_extended_id=False,
-                                                   data=data)
-        msg.data = data
-        msg.dlc = len(data)
+        # A new Message per frame (about 1 us): the in-process bus hands the sender's object to
+        # the receiver without copying it, so a sent Message is never changed again.
+        msg = can.Message(arbitration_id=cob_id, is_extended_id=False, data=data)
         try:
             self.bus.send(msg)
         except can.CanError as exc:                    # a full queue must not kill the rig
@@ -199,19 +201,23 @@ class Rig:
         for i, d in enumerate(drives):
             tq[i] = d.torque_nm
         dt = drives[0].period_s
+        t0 = time.perf_counter()
         self.plant.advance(tq, dt)
+        self.plant_s += time.perf_counter() - t0
         self.cycles += 1
         self.sim_time_s += dt
 
     def _sample(self) -> tuple[list[int], list[int]]:
         """Every leg's encoder now: position counts and velocity counts/s (with the rig's
-        seeded velocity noise)."""
-        sc = self.scaling
-        counts = sc.length_to_counts(self.plant.leg_lengths()).tolist()
+        seeded velocity noise). Scaling.length_to_counts / velocity_to_counts_per_s per value
+        (floor, and round half to even as np.rint; clipped to INTEGER32)."""
+        l0, mpc, hi = self._l0, self._mpc, INT32_MAX
+        counts = [max(-hi, min(hi, math.floor((x - l0) / mpc)))
+                  for x in self.plant.leg_lengths().tolist()]
         v = self.plant.leg_velocities()
         if self.velocity_noise > 0.0:
             v = v + self.velocity_noise * self._rng.standard_normal(len(self.drives))
-        return counts, sc.velocity_to_counts_per_s(v).tolist()
+        return counts, [max(-hi, min(hi, round(x / mpc))) for x in v.tolist()]
 
     def dispatch(self, msg: can.Message) -> None:
         """Handle one received frame (the receive thread calls this; tests may too)."""
@@ -249,10 +255,17 @@ class Rig:
             self.poll()
 
     def start(self) -> "Rig":
+        """Start receiving: in the sender's thread where the bus can (an ``inprocess`` bus,
+        possibly behind a fault injector that passes frames on at once: :attr:`synchronous`),
+        with a thread that only runs the drives' timers while the bus is silent; otherwise with
+        one receive thread. Then boot the drives."""
         if self._thread is not None:
             raise RuntimeError("rig already started")
         self._stop.clear()
-        self._thread = threading.Thread(target=self._run, name="stewart-hil-rig", daemon=True)
+        set_handler = getattr(self.bus, "set_handler", None)
+        self.synchronous = bool(callable(set_handler) and set_handler(self._on_frames))
+        target = self._run_timers if self.synchronous else self._run
+        self._thread = threading.Thread(target=target, name="stewart-hil-rig", daemon=True)
         self._thread.start()
         self.boot()
         return self
@@ -261,6 +274,9 @@ class Rig:
         t = self._thread
         if t is None:
             return
+        if self.synchronous:
+            self.bus.set_handler(None)
+            self.synchronous = False
         self._stop.set()
         t.join(timeout)
         self._thread = None
@@ -317,6 +333,62 @@ class Rig:
         if msg is not None:
             self._handle(msg)
 
+    def _on_frames(self) -> None:
+        """The bus's handler (synchronous mode): every frame queued for the rig, handled in the
+        sender's thread, then the drives' timers that fell due."""
+        t0 = time.perf_counter()
+        with self.lock:
+            recv = self.bus.recv
+            dispatch = self.dispatch
+            n = 0
+            try:
+                while True:
+                    msg = recv(0.0)
+                    if msg is None:
+                        break
+                    n += 1
+                    try:
+                        dispatch(msg)
+                    except Exception:                  # never let one frame kill the rig
+                        self.errors += 1
+                        logger.exception("rig: frame 0x%03X %s failed", msg.arbitration_id,
+                                         bytes(msg.data).hex())
+            except (can.CanError, ValueError, OSError) as exc:
+                if not self._stop.is_set():
+                    self.errors += 1
+                    logger.error("rig: receive failed: %s", exc)
+            now = self._clock()
+            if now >= self._next_poll:
+                self.poll(now)
+            self._last_frames = now
+        self.handler_s += time.perf_counter() - t0
+
+    def _run_timers(self) -> None:
+        """Synchronous mode: frames are handled in the senders' threads (:meth:`_on_frames`,
+        which also runs the timers then); this thread runs them only when a deadline has passed
+        and no frame came for _STALL_GRACE_S (a silent bus: watchdogs, heartbeats). It never
+        spins: while frames flow it sleeps until the grace after the last one is over."""
+        clock = self._clock
+        stop = self._stop
+        try:
+            while True:
+                now = clock()
+                due, last = self._next_poll, self._last_frames
+                if now < due:
+                    wake = due + _STALL_GRACE_S    # the handler has the first chance
+                elif now - last < _STALL_GRACE_S:
+                    wake = last + _STALL_GRACE_S   # frames flow: the next one runs the timers
+                else:
+                    with self.lock:
+                        now = clock()
+                        if now >= self._next_poll and now - self._last_frames >= _STALL_GRACE_S:
+                            self.poll(now)
+                    wake = now                     # at least a millisecond before the next look
+                if stop.wait(min(_MAX_BLOCK_S, max(wake - now, 0.001))):
+                    return
+        finally:
+            self._cpu_total = time.thread_time()
+
     def _run(self) -> None:
         clock = self._clock
         stop = self._stop
@@ -357,6 +429,15 @@ class Rig:
     def inject_fault(self, node_id: int, code: int, detail: int = 0) -> None:
         """Raise fault ``code`` (an EMCY error code) on one node, as the drive would."""
         self.by_node[node_id].inject_fault(code, detail)
+
+    def accounts(self) -> dict[str, float]:
+        """Seconds spent so far, for a run's parts (runtime.loop: ``timing.parts_us``): in
+        synchronous mode ``rig_drives`` (the handler less the plant) and ``plant``, both inside
+        the master's sends."""
+        if not self.synchronous:
+            return {"plant": self.plant_s}
+        return {"rig_drives": self.handler_s - self.plant_s, "plant": self.plant_s,
+                "_inside_master": self.handler_s}
 
     def counters(self) -> dict[str, int]:
         out = {"cycles": self.cycles, "unknown_frames": self.unknown_frames,

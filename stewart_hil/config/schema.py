@@ -110,11 +110,13 @@ RULES: dict[str, Rule] = {
     "run.realtime.switch_interval_s": Rule(ge=1e-6, le=0.1),
     "run.realtime.cpu_affinity": Rule(any_length=True),
     "run.realtime.cpu_affinity.*": Rule(ge=0, le=4096),
+    "run.record.text_max_s": Rule(ge=0.0, le=1e7),
     "run.*_s": Rule(ge=0.0, le=3600.0),
     # quality (force quality, config/quality.yaml; docs/study.md)
     "quality.highpass_hz": Rule(gt=0.0, le=1e4),
     "quality.highpass_order": Rule(ge=1, le=12),
     "quality.window_fraction": Rule(gt=0.0, le=1.0),
+    "quality.max_window_s": Rule(gt=0.0, le=86400.0),
     # uncertainty (the population a study draws, config/uncertainty.yaml; docs/study.md;
     # checked by stewart_hil.study.uncertainty.check_config)
     "uncertainty.*.dist": Rule(choices=("uniform", "normal", "loguniform", "fixed")),

@@ -167,3 +167,38 @@ def run_force_quality(cfg: "Config", u: ArrayLike, y: ArrayLike,
     out["window_fraction"] = float(q["window_fraction"])
     out["force_limit_n"] = force_limit(cfg)
     return out
+
+
+class WindowSamples:
+    """The evaluated window's leg forces and positions, gathered block by block as a run goes
+    (the runtime keeps no whole record in memory): at most ``quality.max_window_s`` of them
+    (bounded memory: 12 floats a cycle), then :meth:`result` gives :func:`run_force_quality`
+    over their middle ``quality.window_fraction``. A longer window is measured over its first
+    ``max_window_s`` (``window_rows_dropped`` counts the rest)."""
+
+    def __init__(self, cfg: "Config") -> None:
+        period = float(cfg["run"]["period_s"])
+        self.max_rows = max(1, int(float(cfg["quality"]["max_window_s"]) / period))
+        self._u: list[np.ndarray] = []
+        self._y: list[np.ndarray] = []
+        self.rows = 0
+        self.dropped = 0
+
+    def update(self, u: np.ndarray, y: np.ndarray) -> None:
+        """Append window rows: ``u``, ``y`` of shape (rows, 6), copied."""
+        take = min(int(u.shape[0]), self.max_rows - self.rows)
+        if take > 0:
+            self._u.append(np.array(u[:take], dtype=float))
+            self._y.append(np.array(y[:take], dtype=float))
+            self.rows += take
+        self.dropped += int(u.shape[0]) - max(take, 0)
+
+    def result(self, cfg: "Config") -> dict[str, Any] | None:
+        if self.rows == 0:
+            return None
+        u = np.concatenate(self._u)
+        y = np.concatenate(self._y)
+        out = run_force_quality(cfg, u, y, np.ones(u.shape[0], dtype=bool))
+        if out is not None:
+            out["window_rows_dropped"] = self.dropped
+        return out

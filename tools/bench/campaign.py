@@ -22,7 +22,8 @@ run over the bare run's, minus 1 (goal <= 0.05); both also as the median of the 
 ratios (``*_rounds``); ``engine_overhead_fraction``: the engine's wall time (submit, wait, fetch,
 the store's commit) over the run's own wall time inside its worker, minus 1 (the rest of
 ``overhead_fraction`` is the run itself being slower or faster in a worker process);
-``verdict``: each goal met or not, from the totals measured here.
+``verdict`` (tools/bench/_verdict.py): the two goals judged from the totals measured here (not
+judged in a smoke run: one round of short runs is noise), and every run ended normally.
 """
 
 from __future__ import annotations
@@ -40,6 +41,9 @@ from typing import Any
 
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from _verdict import Verdict  # noqa: E402
 
 from stewart_hil.config import load_config  # noqa: E402
 from stewart_hil.study.campaign import (RunSpec, evaluate, execute, motion_spec,  # noqa: E402
@@ -72,22 +76,26 @@ def _specs(cfg: Any, motion: tuple[str, str, str | None], controller: str, first
                     parameter_columns(draw(cfg, seed, i))) for i in range(first, first + n)]
 
 
-def _engine(specs: list[RunSpec], directory: Path, max_in_flight: int) -> tuple[float, float]:
-    """(the engine's wall time, the mean wall time of a run inside its worker), s."""
+def _engine(specs: list[RunSpec], directory: Path, max_in_flight: int,
+            statuses: list[str]) -> tuple[float, float]:
+    """(the engine's wall time, the mean wall time of a run inside its worker), s; every
+    row's status goes to ``statuses``."""
     with Store(directory) as st:
         ev = evaluate(specs, st, max_in_flight=max_in_flight)
     bad = [r for r in ev.rows.values() if r.get("status") == "error"]
     if bad:
         raise RuntimeError(f"a bench run failed: {bad[0].get('reason')}")
+    statuses += [str(r["status"]) for r in ev.rows.values()]
     inside = [float(r["wall_s"]) for r in ev.rows.values()]
     return ev.wall_s, sum(inside) / len(inside)
 
 
-def _bare(spec: RunSpec) -> float:
+def _bare(spec: RunSpec, statuses: list[str]) -> float:
     t = time.perf_counter()
     row = execute(spec)
     if row["status"] == "error":
         raise RuntimeError(f"a bare run failed: {row.get('reason')}")
+    statuses.append(str(row["status"]))
     return time.perf_counter() - t
 
 
@@ -117,17 +125,18 @@ def main(argv: list[str] | None = None) -> int:
             return _specs(cfg, motion, args.controller, first, n, args.seed)
 
         bare, one, two, inside1, inside2 = [], [], [], [], []
+        statuses: list[str] = []
         with ray_session(cpus=2):
             for s in specs(0, WARM):                                   # warm-up, untimed
                 execute(s)
-            _engine(specs(100, 2 * WARM), work / "warm", 2)
+            _engine(specs(100, 2 * WARM), work / "warm", 2, [])
             for r in range(rounds):
                 k = 1000 + 10 * r
-                bare.append(_bare(specs(k, 1)[0]))
-                w, i = _engine(specs(k + 1, 1), work / f"one{r}", 1)
+                bare.append(_bare(specs(k, 1)[0], statuses))
+                w, i = _engine(specs(k + 1, 1), work / f"one{r}", 1, statuses)
                 one.append(w)
                 inside1.append(i)
-                w, i = _engine(specs(k + 2, 2), work / f"two{r}", 2)
+                w, i = _engine(specs(k + 2, 2), work / f"two{r}", 2, statuses)
                 two.append(w)
                 inside2.append(i)
     finally:
@@ -136,11 +145,17 @@ def main(argv: list[str] | None = None) -> int:
            "2": 3600.0 * 2 * rounds / sum(two)}
     scaling = rph["2"] / (2.0 * rph["1"])
     overhead = sum(one) / sum(bare) - 1.0
-    verdict: dict[str, Any] = {"scaling_ok": scaling >= GOAL_SCALING,
-                               "overhead_ok": overhead <= GOAL_OVERHEAD}
-    misses = ([f"scaling {scaling:.2f} < {GOAL_SCALING}"] if not verdict["scaling_ok"] else []) \
-        + ([f"overhead {overhead:.3f} > {GOAL_OVERHEAD}"] if not verdict["overhead_ok"] else [])
-    verdict["summary"] = "both goals met" if not misses else "missed: " + "; ".join(misses)
+    v = Verdict(smoke=bool(args.smoke))
+    for name, measured, op, goal in (("scaling", scaling, ">=", GOAL_SCALING),
+                                     ("overhead_fraction", overhead, "<=", GOAL_OVERHEAD)):
+        if args.smoke:
+            v.not_judged(name, op, goal, "smoke: one round of short runs is noise",
+                         measured=round(measured, 4), source="issue 14")
+        else:
+            v.check(name, round(measured, 4), op, goal, source="issue 14")
+    v.check("every_run_ended_normally", all(s == "ok" for s in statuses) and bool(statuses),
+            "==", True, kind="correctness",
+            source="issue 14: the bench's runs are fault-free lockstep runs")
     out = {
         "runs_per_hour": {k: round(v, 1) for k, v in rph.items()},
         "scaling": round(scaling, 3),
@@ -154,8 +169,7 @@ def main(argv: list[str] | None = None) -> int:
         "ray_s_per_run": {"1": round(sum(one) / rounds, 3), "2": round(sum(two) / (2 * rounds), 3)},
         "run_s_inside_worker": {"1": round(sum(inside1) / rounds, 3),
                                 "2": round(sum(inside2) / rounds, 3)},
-        "goals": {"scaling_min": GOAL_SCALING, "overhead_max": GOAL_OVERHEAD},
-        "verdict": verdict,
+        "verdict": v.as_dict(),
         "rounds": rounds, "motion": motion[0], "controller": args.controller,
         "smoke": bool(args.smoke), "cpus": os.cpu_count(),
         "load_avg": [round(x, 2) for x in os.getloadavg()],
