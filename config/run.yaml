@@ -21,3 +21,12 @@ run:
   # of run. docs/runtime.md, "The run directory".
   record:
     text_max_s: 120.0
+    # run.mcap (the run's channels and CAN frames for Foxglove and PlotJuggler), written during
+    # the run by another process that follows run.bin and the CAN spool; false: not written
+    # (`stewart-hil export RUN_DIR` writes it later). docs/monitor.md.
+    mcap: true
+  # The live view in Foxglove (`--monitor [HOST:]PORT`) and run.mcap's 3-D frames. docs/monitor.md.
+  monitor:
+    rate_hz: 50.0              # samples of the row channels per second of run time (live view)
+    queue: 64                  # samples waiting to be published at most; the oldest are dropped
+    client_backlog: 1024       # messages the SDK queues per viewer (it drops the oldest beyond)

@@ -359,6 +359,11 @@ def emcy_name(code: int) -> str:
     return EMCY_NAMES.get(code, f"error 0x{code:04X}")
 
 
+def emcy_text(node: int, code: int, register: int) -> str:
+    """The master's one line for an EMCY frame (run.json events, the monitor's log)."""
+    return f"node {node}: EMCY 0x{code:04X} ({emcy_name(code)}), error register 0x{register:02X}"
+
+
 # ---------------------------------------------------------------------------------------------
 # SDO abort codes (CiA 301, 7.2.4.3.17).
 

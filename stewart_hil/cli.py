@@ -101,7 +101,27 @@ def _run_opts(args: argparse.Namespace, lockstep_default: bool):  # -> RunOption
                       out_dir=Path(args.out) if args.out else None,
                       dry_run=getattr(args, "dry_run", False),
                       live=not args.no_live and sys.stdout.isatty(), max_cycles=args.cycles,
-                      faults=getattr(args, "faults", None))
+                      faults=getattr(args, "faults", None), monitor=monitor_address(args))
+
+
+def monitor_address(args: argparse.Namespace):  # -> MonitorAddress | None
+    """``--monitor [HOST:]PORT`` checked before anything moves: the value, the Foxglove SDK
+    installed, the port free (one line naming --monitor, exit 2)."""
+    value = getattr(args, "monitor", None)
+    if value is None:
+        return None
+    from stewart_hil.monitor import check_address, parse_address, require_sdk
+
+    addr = parse_address(value)
+    require_sdk()
+    check_address(addr)
+    return addr
+
+
+def _monitor_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--monitor", metavar="[HOST:]PORT",
+                   help="serve the live view to Foxglove (WebSocket) on PORT of 127.0.0.1, or of "
+                        "HOST when given (docs/monitor.md); needs the [monitor] extra")
 
 
 def _sim_faults(cfg, args: argparse.Namespace, opts):  # -> (bus_wrap, rig_hook, wrappers)
@@ -260,6 +280,7 @@ def _setup_run(p: argparse.ArgumentParser) -> None:
     p.add_argument("--faults", metavar="SPEC",
                    help="inject faults on the bus (docs/faults.md), e.g. "
                         "'drop:rate=0.01,ids=0x181-0x186'; default: the faults: section")
+    _monitor_arg(p)
 
 
 def _setup_sim(p: argparse.ArgumentParser) -> None:

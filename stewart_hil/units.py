@@ -116,3 +116,12 @@ def legs_to_report(y: ArrayLike) -> NDArray[np.float64]:
 def pose_from_report(q: ArrayLike) -> NDArray[np.float64]:
     """The inverse of :func:`pose_to_report` (config and trajectory files give mm/deg)."""
     return np.asarray(q, dtype=float) / _POSE_REPORT_SCALE
+
+
+# Reports: timing in microseconds.
+_US_PER_S = 1e6
+
+
+def seconds_to_report(t: ArrayLike) -> NDArray[np.float64]:
+    """Durations (s) -> us (timing reports and the monitor's timing channel)."""
+    return np.asarray(t, dtype=float) * _US_PER_S

@@ -622,8 +622,7 @@ class DriveInterface:
             return
         code = data[0] | data[1] << 8
         leg = self.node_ids.index(node)
-        msg = (f"node {node}: EMCY 0x{code:04X} ({cia402.emcy_name(code)}), error register "
-               f"0x{data[2]:02X}")
+        msg = cia402.emcy_text(node, code, data[2])
         self._events.append(BusEvent("emcy", node, leg, code, self._cycle, msg))
         if code != cia402.EMCY_NO_ERROR:
             self._latch_fault(msg)

@@ -148,6 +148,12 @@ class Recorder:
         atexit.register(self.close)
 
     @property
+    def ring_fd(self) -> int | None:
+        """The file descriptor of the spool's shared ring (another process may map it to read:
+        the live monitor), None once closed."""
+        return None if self._closed else self._spool.fd
+
+    @property
     def frames(self) -> int:
         """Frames written to the spool file so far."""
         return self._spool.written

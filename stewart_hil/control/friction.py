@@ -133,6 +133,24 @@ class FrictionLaw:
                 "viscous_bounds": [val(self.viscous_lo), val(self.viscous_hi)]}
 
 
+def coulomb_bounds(law: FrictionLaw, load_range_n: tuple[float, float], load_n: ArrayLike,
+                   moving: bool = True) -> tuple[F64, F64]:
+    """The Coulomb set the estimator projects on, per leg (N): the fast estimator's moving set
+    Omega_t = [a + b_lo |F_L|, a + b_hi |F_L|] clipped into Omega_max = [a + b_lo L_min,
+    a + b_hi L_max] (``moving``), or Omega_max itself (the conservative estimator). The same
+    arithmetic as :meth:`FrictionEstimator.step` (for a view of the bounds from the recorded load
+    estimates: the live monitor)."""
+    lmin, lmax = load_range_n
+    load = np.abs(np.asarray(load_n, dtype=float))
+    lo_max = np.broadcast_to(law.coulomb_offset_n + law.slope_lo * lmin, load.shape)
+    hi_max = np.broadcast_to(law.coulomb_offset_n + law.slope_hi * lmax, load.shape)
+    if not moving:
+        return lo_max.copy(), hi_max.copy()
+    lo = np.clip(law.coulomb_offset_n + law.slope_lo * load, lo_max, hi_max)
+    hi = np.clip(law.coulomb_offset_n + law.slope_hi * load, lo_max, hi_max)
+    return lo, hi
+
+
 class FrictionEstimator:
     """Per-leg Coulomb and viscous estimates with the projection of eq. (10).
 

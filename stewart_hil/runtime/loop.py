@@ -135,6 +135,10 @@ class RunOptions:
     out_dir: Path | None = None
     dry_run: bool = False
     live: bool = False
+    #: serve the live view in Foxglove here (``--monitor``: stewart_hil.monitor.live)
+    monitor: Any = None
+    #: run.mcap during the run (stewart_hil.monitor.mcap): None: ``run.record.mcap``
+    mcap: bool | None = None
     max_cycles: int | None = None      # stop (smoothly) after this many cycles: tests, benches
     hold_s: float = 0.1                # hold after the stop ramp before disabling
     #: real time: wait for the TPDOs up to this fraction of T (None: run.tpdo_wait_fraction)
@@ -242,6 +246,8 @@ def run(cfg: "Config", opts: RunOptions, *, bus: "can.BusABC | None" = None,
     rt_report = RealtimeReport()
     loop: CycleLoop | None = None
     record: RunRecord | None = None
+    mcap_proc: Any = None
+    monitor: Any = None
     stats = RunStats(cfg)
     old_handlers: dict[int, Any] = {}
     summary: dict[str, Any] = {}
@@ -289,6 +295,8 @@ def run(cfg: "Config", opts: RunOptions, *, bus: "can.BusABC | None" = None,
         if stop.reason is not None:          # a signal during the start-up: nothing moved
             raise KeyboardInterrupt
         record = RunRecord(out_dir, record_columns(), stats.update)
+        mcap_proc = _start_mcap(cfg, opts, hw, record, period)
+        monitor = _start_monitor(cfg, opts, hw, record, echo)   # ConfigError: refused
         rt_report = apply_realtime(cfg["run"]["realtime"], enable=not opts.lockstep)
         for line in rt_report.lines():
             echo(f"realtime         {line}")
@@ -328,6 +336,8 @@ def run(cfg: "Config", opts: RunOptions, *, bus: "can.BusABC | None" = None,
             signal.signal(s_, h)
         if loop is not None:
             loop.close_row()
+        if monitor is not None:
+            monitor.stop()          # it publishes the rows it has not read yet, then ends
         text = opts.text if opts.text is not None else (
             record is not None and record.n * period <= float(cfg["run"]["record"]["text_max_s"]))
         try:
@@ -347,7 +357,8 @@ def run(cfg: "Config", opts: RunOptions, *, bus: "can.BusABC | None" = None,
                 if loop is not None:
                     summary["timing"].update(_parts(loop, acc0, acc1))
                 summary["exit_code"] = _exit_code(stop, refusal)
-                record.close(summary, text=bool(text))
+                record.close(summary, text=bool(text), on_rows_final=lambda: _finish_mcap(
+                    mcap_proc))
                 if opts.plots:
                     _plots(out_dir, period, f"{opts.trajectory} / {opts.controller}")
                 summary["close_s"] = time.perf_counter() - t_end
@@ -686,6 +697,60 @@ class CycleLoop:
 
 # ------------------------------------------------------------------------------------------------
 # Start-up and shutdown helpers
+
+
+def _monitor_settings(cfg: "Config", opts: RunOptions) -> Any:
+    from stewart_hil.monitor.channels import MonitorSettings
+
+    return MonitorSettings.from_config(cfg, opts.controller)
+
+
+def _start_mcap(cfg: "Config", opts: RunOptions, hw: Any, record: RunRecord,
+                period: float) -> Any:
+    """run.mcap's writer process (stewart_hil.monitor.mcap), unless ``opts.mcap`` /
+    ``run.record.mcap`` says no: another process that follows run.bin and the CAN spool."""
+    want = opts.mcap if opts.mcap is not None else bool(cfg["run"]["record"]["mcap"])
+    if not want:
+        return None
+    from stewart_hil.monitor.mcap import McapProcess
+
+    rec = hw.recorder
+    return McapProcess(record.dir, _monitor_settings(cfg, opts),
+                       rec.spool_path if rec is not None else None, int(hw.cycle),
+                       float(cfg["run"]["monitor"]["rate_hz"]),
+                       {"trajectory": str(opts.trajectory), "controller": opts.controller,
+                        "period_s": repr(period), "lockstep": str(bool(opts.lockstep)),
+                        "dry_run": str(bool(opts.dry_run))})
+
+
+def _start_monitor(cfg: "Config", opts: RunOptions, hw: Any, record: RunRecord,
+                   echo: Callable[[str], None]) -> Any:
+    """The live view in Foxglove (``opts.monitor``): another process that reads the rows' and
+    the CAN log's rings. Its server listens before the drives are enabled, or the run is refused
+    (ConfigError, one line naming ``--monitor``)."""
+    if opts.monitor is None:
+        return None
+    from stewart_hil.monitor.live import Monitor
+
+    mon = cfg["run"]["monitor"]
+    rec = hw.recorder
+    monitor = Monitor(opts.monitor, record, _monitor_settings(cfg, opts),
+                      can_fd=rec.ring_fd if rec is not None else None,
+                      rate_hz=float(mon["rate_hz"]), queue=int(mon["queue"]),
+                      client_backlog=int(mon["client_backlog"]),
+                      title=f"stewart-hil {Path(str(opts.trajectory)).stem} / {opts.controller}")
+    monitor.start()
+    echo(f"monitor          Foxglove live view on ws://{opts.monitor.host}:{monitor.port} "
+         f"(docs/monitor.md)")
+    return monitor
+
+
+def _finish_mcap(proc: Any) -> dict[str, Any]:
+    """run.bin and the CAN spool are final: let run.mcap's writer finish (run.json ``record``)."""
+    if proc is None:
+        return {"mcap": None}
+    res = proc.finish()
+    return {"mcap": res.get("file") and "run.mcap", "mcap_writer": res}
 
 
 def _exit_code(stop: _StopRequest, refusal: BaseException | None) -> int:

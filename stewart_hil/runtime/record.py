@@ -94,9 +94,12 @@ class RunRecord:
         idx = np.arange(n - k, n) % self._cap
         return self._ring[idx].copy()
 
-    def close(self, summary: dict[str, Any], text: bool = True) -> None:
+    def close(self, summary: dict[str, Any], text: bool = True,
+              on_rows_final: Callable[[], dict[str, Any]] | None = None) -> None:
         """Finish ``run.bin`` and write ``run.json`` (plus ``run.csv`` when ``text``);
-        idempotent, safe to call from any exit path."""
+        idempotent, safe to call from any exit path. ``on_rows_final()`` is called once run.bin
+        is complete (run.mcap's writer finishes then); what it returns goes into run.json's
+        ``record``."""
         if self.closed:
             return
         self.closed = True
@@ -108,6 +111,8 @@ class RunRecord:
         summary["rows"] = int(self.n)
         summary["record"] = {"rows_file": "run.bin", "columns_file": "run.columns.json",
                              "csv": bool(text), "ring_stalls": self.spool.stalls}
+        if on_rows_final is not None:
+            summary["record"].update(on_rows_final())
         if text:
             export_csv(self.dir)
         (self.dir / "run.json").write_text(json.dumps(_clean(summary), indent=2) + "\n")
