@@ -332,11 +332,14 @@ def _setup_export(p: argparse.ArgumentParser) -> None:
     p.add_argument("--can", choices=("asc", "log", "blf", "none"), default="asc",
                    help="the CAN log's format (default asc; none: no CAN log)")
     p.add_argument("--no-csv", action="store_true", help="do not write run.csv")
+    p.add_argument("--no-mcap", action="store_true",
+                   help="do not write run.mcap (the channels and CAN frames for Foxglove)")
 
 
 def cmd_export(args: argparse.Namespace) -> int:
     """run.csv from run.bin and the CAN log from its spool: the text forms a run longer than
-    run.record.text_max_s does not write at close (also after a killed run)."""
+    run.record.text_max_s does not write at close (also after a killed run); run.mcap from both
+    (written during the run; again here, e.g. after a killed run or with run.record.mcap off)."""
     from pathlib import Path
 
     from stewart_hil.bus.trace import SPOOL_SUFFIX, convert_spool
@@ -348,6 +351,8 @@ def cmd_export(args: argparse.Namespace) -> int:
         raise ConfigError(str(d), "", "not a run directory: run.bin or run.columns.json missing")
     if not args.no_csv:
         print(export_csv(d))
+    if not args.no_mcap:
+        print(_export_mcap(d))
     if args.can != "none":
         spools = sorted(d.glob(f"*{SPOOL_SUFFIX}"))
         if not spools:
@@ -360,7 +365,29 @@ def cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
-_register("export", "write run.csv and the CAN log of a run directory from its binary record",
+def _export_mcap(d):  # -> Path
+    """run.mcap of a run directory (stewart_hil.monitor.mcap.write_mcap): the geometry and
+    friction law from run.json's configuration (the defaults when a killed run left none)."""
+    import json
+
+    from stewart_hil.config import load_config
+    from stewart_hil.config.loader import Config
+    from stewart_hil.monitor.channels import MonitorSettings
+    from stewart_hil.monitor.mcap import write_mcap
+
+    try:
+        summary = json.loads((d / "run.json").read_text())
+        cfg = Config(summary["config"])
+        controller = str(summary.get("controller") or "RJTSC")
+    except (OSError, ValueError, KeyError):
+        cfg, controller = load_config(), "RJTSC"
+    meta = {"controller": controller, "exported": "stewart-hil export"}
+    return write_mcap(d, MonitorSettings.from_config(cfg, controller),
+                      float(cfg["run"].get("monitor", {}).get("rate_hz", 50.0)), meta)
+
+
+_register("export", "write run.csv, the CAN log and run.mcap of a run directory from its binary "
+          "record",
           _setup_export, "stewart_hil.cli:cmd_export")
 
 

@@ -43,10 +43,11 @@ def _one(user_file: str | None, sets: list[str], motion: str, controller: str,
     cfg = load_config(user_file, list(sets) + ["can.commissioning=write"])
     mot = load_trajectory(motion, cfg)
     dof = mot.commanded_dofs[0]
-    # the binary record only: compare reads run.bin (stewart-hil export writes run.csv)
+    # the binary record only: compare reads run.bin (stewart-hil export writes run.csv and
+    # run.mcap)
     opts = RunOptions(trajectory=motion, controller=controller, lockstep=True,
                       out_dir=Path(out), plots=False, live=False, handle_signals=False,
-                      text=False)
+                      text=False, mcap=False)
     t0 = time.perf_counter()
     res = simulate(cfg, opts, echo=lambda line: None)
     wall = time.perf_counter() - t0

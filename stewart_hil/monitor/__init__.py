@@ -79,6 +79,13 @@ def check_address(addr: MonitorAddress, option: str = "--monitor") -> None:
             raise ConfigError(option, str(addr), f"cannot listen on {addr}: {what}") from None
 
 
+def free_tcp_port(host: str = DEFAULT_HOST) -> int:
+    """A TCP port free on ``host`` right now (bound once and released: tests, benchmarks)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind((host, 0))
+        return int(s.getsockname()[1])
+
+
 def is_loopback(host: str) -> bool:
     """Whether ``host`` names a loopback address (127.0.0.0/8, ::1, localhost)."""
     if host == "localhost":
@@ -98,5 +105,5 @@ def require_sdk(option: str = "--monitor") -> None:
                                       "'stewart-hil[monitor]' (or foxglove-sdk)")
 
 
-__all__ = ["DEFAULT_HOST", "MonitorAddress", "check_address", "is_loopback", "parse_address",
-           "require_sdk"]
+__all__ = ["DEFAULT_HOST", "MonitorAddress", "check_address", "free_tcp_port", "is_loopback",
+           "parse_address", "require_sdk"]

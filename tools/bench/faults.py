@@ -267,7 +267,8 @@ def _run_once(job: Job | None, traj: str, work: str, max_cycles: int,
         rig.sync = sync
 
     opts = RunOptions(trajectory=traj, lockstep=True, out_dir=out, max_cycles=max_cycles,
-                      plots=False, handle_signals=False, live=False, hold_s=HOLD_S)
+                      plots=False, handle_signals=False, live=False, hold_s=HOLD_S,
+                      mcap=False)
     t0 = time.perf_counter()
     try:
         res = simulate(cfg, opts, echo=lambda line: None, rig_hook=rig_hook, bus_wrap=bus_wrap)
