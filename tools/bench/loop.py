@@ -2,7 +2,8 @@
 """Real-time runs of the controller process against the virtual rig: SYNC lateness, late cycles,
 controller CPU; the rig in the master's process and the rig as a second process.
 
-    .venv/bin/python tools/bench/loop.py [--seconds 60] [--only platform|inprocess|two_process]
+    .venv/bin/python tools/bench/loop.py [--seconds 60]
+        [--only platform|inprocess|two_process|two_process_monitor]
         [--keep DIR] [--rig-cpu auto|none|N] [--rig-fifo PRIO] [--master-fifo PRIO] [--set K=V]
 
 Prints one JSON object. ``platform`` comes first: the run's own pacing (``Pacer``, the same
@@ -27,6 +28,12 @@ each as subprocesses exactly as a user starts them:
   they answer too late (measured: the run safe-stops within a few cycles). Both are reported.
   ``--master-fifo PRIO`` starts the master under SCHED_FIFO so that all its threads (CAN log
   writer, heartbeat) inherit it; by default the master runs as the CLI sets itself up.
+- ``two_process_monitor`` (issue 16): two_process again with ``--monitor 127.0.0.1:PORT`` and a
+  Foxglove WebSocket client (``MonitorClient``: subprotocol foxglove.sdk.v1) subscribed to every
+  channel for the whole run; judged against two_process of the same bench run
+  (``--only two_process_monitor`` runs both). ``monitor_process_cpu_us_per_cycle`` and
+  ``mcap_writer_process_cpu_us_per_cycle``: the master's two helper processes (the live view,
+  run.mcap's writer), which every real run has; ``monitor_client``: what the client received.
 
 A run ends early when the loop safe-stops (``stop_reason``, ``safe_stop``); the figures then
 cover the cycles it ran (``cycles``). The figures come from each run's own ``run.json``
@@ -120,8 +127,29 @@ class Sampler:
         self.t_enabled: float | None = None
         self.t_stopped: float | None = None      # a safe stop ended the loop early
 
+    #: the master's helper processes whose CPU is reported too (found by their command line)
+    HELPERS = {"stewart_hil.monitor.live": "monitor", "stewart_hil.monitor.mcap": "mcap_writer"}
+
+    def _find_helpers(self) -> None:
+        master = self.pids.get("master")
+        if master is None:
+            return
+        try:
+            kids = Path(f"/proc/{master}/task/{master}/children").read_text().split()
+        except OSError:
+            return
+        for k in kids:
+            try:
+                cmd = Path(f"/proc/{k}/cmdline").read_bytes().split(b"\0")
+            except OSError:
+                continue
+            for mod, name in self.HELPERS.items():
+                if mod.encode() in cmd and name not in self.pids:
+                    self.pids[name] = int(k)
+
     def poll(self) -> None:
         now = time.monotonic()
+        self._find_helpers()
         self.samples.append((now, {k: proc_cpu_s(p) for k, p in self.pids.items()}))
         if self.t_enabled is None or self.t_stopped is None:
             try:
@@ -149,7 +177,7 @@ class Sampler:
 
 def run_case(name: str, master_cmd: list[str], out: Path, seconds: float, period: float,
              rig_cmd: list[str] | None, rig_pre: Any, timeout: float,
-             master_pre: Any = None) -> dict[str, Any]:
+             master_pre: Any = None, client: "MonitorClient | None" = None) -> dict[str, Any]:
     env = dict(os.environ, PYTHONUNBUFFERED="1", MPLBACKEND="Agg")
     res: dict[str, Any] = {"load_before": round(os.getloadavg()[0], 2)}
     rig = None
@@ -171,6 +199,8 @@ def run_case(name: str, master_cmd: list[str], out: Path, seconds: float, period
     if rig is not None:
         pids["rig"] = rig.pid
     sampler = Sampler(log, pids)
+    if client is not None:
+        client.start()
     t_end = time.monotonic() + timeout
     try:
         while master.poll() is None:
@@ -182,6 +212,8 @@ def run_case(name: str, master_cmd: list[str], out: Path, seconds: float, period
             sampler.poll()
             time.sleep(0.2)
     finally:
+        if client is not None:
+            res["monitor_client"] = client.stop()
         if master.poll() is None:
             master.kill()
             master.wait()
@@ -229,8 +261,90 @@ def run_case(name: str, master_cmd: list[str], out: Path, seconds: float, period
     })
     if rig is not None:
         res["rig_process_cpu_us_per_cycle"] = sampler.per_cycle_us("rig", seconds, period)
+    for helper in Sampler.HELPERS.values():
+        if helper in sampler.pids:
+            res[f"{helper}_process_cpu_us_per_cycle"] = sampler.per_cycle_us(helper, seconds,
+                                                                              period)
+    res["mcap_writer"] = summary.get("record", {}).get("mcap_writer")
     res = {k: (round(v, 3) if isinstance(v, float) else v) for k, v in res.items()}
     return res
+
+
+class MonitorClient:
+    """A Foxglove WebSocket client (subprotocol foxglove.sdk.v1, the ``websockets`` package) in a
+    thread of the bench: it connects as soon as the master's monitor listens, subscribes to every
+    advertised channel and counts the messages it receives per topic until stopped."""
+
+    def __init__(self, port: int, timeout: float) -> None:
+        import threading
+
+        self.port = port
+        self.timeout = timeout
+        self.counts: dict[str, int] = {}
+        self.connected_after_s: float | None = None
+        self.error: str | None = None
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="bench-monitor-client",
+                                        daemon=True)
+
+    def start(self) -> None:
+        self._t0 = time.monotonic()
+        self._thread.start()
+
+    def stop(self) -> dict[str, Any]:
+        self._stop.set()
+        self._thread.join(10)
+        return {"connected_after_s": self.connected_after_s, "messages": self.counts,
+                "total": sum(self.counts.values()), "error": self.error}
+
+    def _run(self) -> None:
+        import asyncio
+
+        try:
+            asyncio.run(self._main())
+        except Exception as exc:  # noqa: BLE001 - reported in the JSON
+            self.error = f"{type(exc).__name__}: {exc}"
+
+    async def _main(self) -> None:
+        import asyncio
+        import struct
+
+        import websockets
+
+        deadline = time.monotonic() + self.timeout
+        while True:
+            if self._stop.is_set():
+                return
+            try:
+                ws = await websockets.connect(f"ws://127.0.0.1:{self.port}",
+                                              subprotocols=["foxglove.sdk.v1"], max_size=None,
+                                              open_timeout=5)
+                break
+            except (OSError, websockets.InvalidHandshake, asyncio.TimeoutError):
+                if time.monotonic() > deadline:
+                    raise
+                await asyncio.sleep(0.1)
+        self.connected_after_s = round(time.monotonic() - self._t0, 2)
+        subs: dict[int, str] = {}
+        async with ws:
+            while not self._stop.is_set():
+                try:
+                    m = await asyncio.wait_for(ws.recv(), 0.2)
+                except asyncio.TimeoutError:
+                    continue
+                except websockets.ConnectionClosed:
+                    return
+                if isinstance(m, str):
+                    d = json.loads(m)
+                    if d.get("op") == "advertise":
+                        req = []
+                        for c in d["channels"]:
+                            subs[len(subs) + 1] = c["topic"]
+                            req.append({"id": len(subs), "channelId": c["id"]})
+                        await ws.send(json.dumps({"op": "subscribe", "subscriptions": req}))
+                elif m[0] == 1:
+                    topic = subs.get(struct.unpack_from("<I", m, 1)[0], "?")
+                    self.counts[topic] = self.counts.get(topic, 0) + 1
 
 
 ECHO = """
@@ -335,7 +449,9 @@ def preexec(cpu: int | None, fifo: int | None):  # -> callable for Popen, or Non
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=60.0, help="loop time per case (60)")
-    ap.add_argument("--only", choices=("platform", "inprocess", "two_process"))
+    ap.add_argument("--only", choices=("platform", "inprocess", "two_process",
+                                       "two_process_monitor"),
+                    help="one case (two_process_monitor: with two_process, its reference)")
     ap.add_argument("--keep", metavar="DIR", help="keep the run directories and logs here")
     ap.add_argument("--rig-cpu", default="auto",
                     help="pin the rig process to this CPU; auto: one not in "
@@ -400,7 +516,7 @@ def main() -> int:
                 preexec(None, args.master_fifo))
             result["inprocess"]["interface"] = "inprocess (stewart_hil.transport.inproc)"
             result["inprocess"]["master_process"] = {"sched_fifo": args.master_fifo}
-        if args.only in (None, "two_process"):
+        if args.only in (None, "two_process", "two_process_monitor"):
             a, b = free_ports(2)
             rig_cmd = [str(EXE), "rig", "--interface", INTERFACE,
                        "--channel", f"127.0.0.1:{b}>127.0.0.1:{a}", *sets]
@@ -417,16 +533,49 @@ def main() -> int:
                                 "note": result_note}
             r["master_process"] = {"sched_fifo": args.master_fifo}
             result["two_process"] = r
+        if args.only in (None, "two_process_monitor"):
+            result["two_process_monitor"] = monitor_case(
+                out, args.seconds, period, sets, common, rig_cpu, rig_fifo, timeout,
+                args.master_fifo)
     result["verdict"] = verdict(result, args.smoke)
     print(json.dumps(result))
     return 0
+
+
+def monitor_case(out: Path, seconds: float, period: float, sets: list[str], common: list[str],
+                 rig_cpu: int | None, rig_fifo: int | None, timeout: float,
+                 master_fifo: int | None) -> dict[str, Any]:
+    """two_process with ``--monitor 127.0.0.1:PORT`` and a Foxglove client connected and
+    subscribed to every channel for the whole run (issue 16): what the live view costs the
+    control process, against two_process of the same bench run."""
+    from stewart_hil.monitor import free_tcp_port
+
+    a, b = free_ports(2)
+    port = free_tcp_port()
+    rig_cmd = [str(EXE), "rig", "--interface", INTERFACE,
+               "--channel", f"127.0.0.1:{b}>127.0.0.1:{a}", *sets]
+    master_cmd = [str(EXE), "run", *common, "--interface", INTERFACE,
+                  "--channel", f"127.0.0.1:{a}>127.0.0.1:{b}",
+                  "--out", str(out / "two_process_monitor"), "--monitor", f"127.0.0.1:{port}"]
+    r = run_case("two_process_monitor", master_cmd, out, seconds, period, rig_cmd,
+                 preexec(rig_cpu, rig_fifo), timeout, preexec(None, master_fifo),
+                 client=MonitorClient(port, timeout))
+    r["interface"] = INTERFACE
+    r["monitor"] = {"address": f"127.0.0.1:{port}", "client": "websockets, foxglove.sdk.v1, "
+                    "subscribed to every channel"}
+    r["rig_process"] = {"cpu_affinity": rig_cpu, "sched_fifo": rig_fifo}
+    r["master_process"] = {"sched_fifo": master_fifo}
+    return r
 
 
 def verdict(result: dict[str, Any], smoke: bool) -> dict[str, Any]:
     """Issue 13's goals for this bench, judged on what was measured in this run: two_process
     against the platform case of the same run (no cycle later than T/2 where the platform has
     none, lateness p99 within the platform's + 150 us), its master process <= 300 us of CPU per
-    cycle, TPDO latency p99 <= 400 us, and the inprocess case running its whole time."""
+    cycle, TPDO latency p99 <= 400 us, and the inprocess case running its whole time. Issue 16's:
+    two_process_monitor (the live view on, a client subscribed to every channel) against
+    two_process: controller CPU (the law's mean compute time) and the master process's CPU per
+    cycle at most 20 us more, lateness p99 within 10 %, and the client served."""
     plat = result.get("platform") or {}
     two = result.get("two_process") or {}
     inp = result.get("inprocess") or {}
@@ -453,6 +602,18 @@ def verdict(result: dict[str, Any], smoke: bool) -> dict[str, Any]:
         lat = two.get("tpdo_latency_p99_us")
         judge("two_process.tpdo_latency_p99_us", lat, "<= 400",
               lat <= 400.0 if lat is not None else None)
+    mon = result.get("two_process_monitor") or {}
+    if mon and two:
+        for key in ("controller_cpu_us", "master_process_cpu_us_per_cycle"):
+            a, b = mon.get(key), two.get(key)
+            delta = round(a - b, 3) if a is not None and b is not None else None
+            judge(f"two_process_monitor.{key}_delta", delta, "<= +20 (against two_process)",
+                  delta <= 20.0 if delta is not None else None)
+        a, b = mon.get("lateness_p99_us"), two.get("lateness_p99_us")
+        judge("two_process_monitor.lateness_p99_us", a, f"within 10 % of two_process ({b})",
+              a <= 1.1 * b if a is not None and b is not None else None)
+        got = (mon.get("monitor_client") or {}).get("total") or 0
+        judge("two_process_monitor.client_messages", got, "> 0 (a client was served)", got > 0)
     if inp:
         req = result.get("cycles_requested")
         ran = inp.get("stop_reason") == f"cycle limit ({req} cycles)" or \
