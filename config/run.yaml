@@ -21,10 +21,12 @@ run:
   # of run. docs/runtime.md, "The run directory".
   record:
     text_max_s: 120.0
-    # run.mcap (the run's channels and CAN frames for Foxglove and PlotJuggler), written during
-    # the run by another process that follows run.bin and the CAN spool; false: not written
-    # (`stewart-hil export RUN_DIR` writes it later). docs/monitor.md.
-    mcap: true
+    # run.mcap (the run's channels and CAN frames for Foxglove and PlotJuggler) by another
+    # process: `during` the run (it follows run.bin and the CAN spool), at `close` (runs no
+    # longer than text_max_s; longer: `stewart-hil export RUN_DIR`), or `off` (export only).
+    # auto: during a lockstep run, at close in real time (the writer needs about a third of a
+    # core at 1.57 ms on a 2-core machine: docs/monitor.md, "Where run.mcap is written").
+    mcap: auto
   # The live view in Foxglove (`--monitor [HOST:]PORT`) and run.mcap's 3-D frames. docs/monitor.md.
   monitor:
     rate_hz: 50.0              # samples of the row channels per second of run time (live view)

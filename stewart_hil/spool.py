@@ -189,6 +189,43 @@ class Spool:
         self.close()
 
 
+class Ring:
+    """A shared ring of fixed-size records with no writer process and no file: the producer
+    overwrites the oldest record and never waits (the header as :class:`Spool`'s, ``read`` kept
+    equal to ``written``). For a reader that only looks (the live monitor of a loop that keeps
+    its own record, e.g. the friction identification)."""
+
+    def __init__(self, record_size: int, capacity: int = 1 << 14, name: str = "ring") -> None:
+        self.record_size = int(record_size)
+        self.capacity = int(capacity)
+        size = HEADER_BYTES + self.record_size * self.capacity
+        self.fd = _shared_fd(size, name)
+        self.buf = mmap.mmap(self.fd, size, flags=mmap.MAP_SHARED | getattr(mmap, "MAP_POPULATE",
+                                                                             0))
+        self._hdr = memoryview(self.buf)[:HEADER_BYTES].cast("Q")
+        self._hdr[_CAP] = self.capacity
+        self._hdr[_SIZE] = self.record_size
+        self.count = 0
+        self.closed = False
+
+    def put(self, record: bytes) -> None:
+        """Copy one record in and publish it (overwriting the oldest when full)."""
+        o = HEADER_BYTES + (self.count % self.capacity) * self.record_size
+        self.buf[o:o + self.record_size] = record
+        self.count += 1
+        self._hdr[_W] = self.count
+        self._hdr[_R] = self.count
+
+    def close(self) -> None:
+        if self.closed:
+            return
+        self.closed = True
+        self._hdr[_CLOSED] = 1
+        self._hdr.release()
+        self.buf.close()
+        os.close(self.fd)
+
+
 def _drain(fh: "object", buf: mmap.mmap, r: int, w: int, cap: int, size: int) -> None:
     """Append records r..w-1 of the ring (at most two contiguous pieces) to ``fh``."""
     while r < w:

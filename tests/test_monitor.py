@@ -199,7 +199,7 @@ def _other_address() -> str | None:
     return None
 
 
-async def _client(port: int, seconds: float, proc: subprocess.Popen) -> dict:
+async def _client(port: int, seconds: float, proc: subprocess.Popen, done=None) -> dict:
     """Connect with the Foxglove protocol, subscribe to every advertised channel, collect the
     decoded messages per topic (and the bound address while connected)."""
     import websockets
@@ -241,6 +241,10 @@ async def _client(port: int, seconds: float, proc: subprocess.Popen) -> dict:
                 sid, log_time = struct.unpack_from("<IQ", m, 1)
                 topic = subs[sid]
                 res["messages"].setdefault(topic, []).append((log_time, json.loads(m[13:])))
+            if done is not None:
+                if done(res):
+                    break
+                continue
             stats = res["messages"].get("/monitor", [])
             if res["messages"] and len(res["messages"]) == len(res["channels"]) and \
                     len(res["messages"].get("/pose", [])) > 50 and stats and \
@@ -398,3 +402,115 @@ def test_mcap_off_then_export(tmp_path, cfg):
     got = _read_mcap(out / "run.mcap")
     assert len(got["/pose"]) == run["rows"] > 300
     assert len(got["/can"]) > 10 * run["rows"]
+
+
+# ------------------------------------------------------------------------------------------------
+# The layout file
+
+
+def _paths(node, out):
+    if isinstance(node, dict):
+        for k, v in node.items():
+            if k in ("value", "topicPath", "topicToRender") and isinstance(v, str):
+                out.append(v)
+            else:
+                _paths(v, out)
+    elif isinstance(node, list):
+        for v in node:
+            _paths(v, out)
+    return out
+
+
+def test_layout_file_is_generated_and_names_real_fields(tmp_path):
+    """docs/foxglove-layout.json is what tools/foxglove_layout.py writes, and every message path in
+    it names a channel and a field of that channel's schema."""
+    import re
+
+    from stewart_hil.monitor.channels import LIVE_CHANNELS
+
+    root = Path(__file__).resolve().parents[1]
+    r = subprocess.run([sys.executable, str(root / "tools" / "foxglove_layout.py"),
+                        str(tmp_path / "layout.json")], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    committed = (root / "docs" / "foxglove-layout.json").read_text()
+    assert (tmp_path / "layout.json").read_text() == committed, \
+        "docs/foxglove-layout.json is stale: run tools/foxglove_layout.py"
+    schemas = {c.topic: c.schema() for c in LIVE_CHANNELS}
+    paths = _paths(json.loads(committed), [])
+    assert len(paths) > 40
+    for p in paths:
+        m = re.fullmatch(r"(/[a-z_]+)((?:\.[a-z_]+|\[\d\])*)", p)
+        assert m, p
+        topic, rest = m.groups()
+        assert topic in schemas, p
+        node = schemas[topic]
+        for part in re.findall(r"\.([a-z_]+)|\[(\d)\]", rest):
+            name, index = part
+            if name:
+                assert name in node.get("properties", {}), (p, name)
+                node = node["properties"][name]
+            else:
+                assert node.get("type") == "array", (p, index)
+                node = node["items"]
+
+
+def test_mcap_at_close_in_real_time(tmp_path):
+    """run.record.mcap auto: a real-time run writes run.mcap at close (from run.bin and the CAN
+    spool, which the CAN log's conversion removes: the run holds it open), every row."""
+    from stewart_hil.config import load_config
+    from stewart_hil.runtime.loop import RunOptions
+    from stewart_hil.runtime.sim import simulate
+
+    cfg = load_config(sets=["run.period_s=0.005", "can.commissioning=write"])
+    out = tmp_path / "rt"
+    res = simulate(cfg, RunOptions(trajectory="roll", lockstep=False, out_dir=out, max_cycles=150,
+                                   plots=False, handle_signals=False, hold_s=0.05),
+                   echo=lambda line: None)
+    run = json.loads((out / "run.json").read_text())
+    assert res.exit_code == 0, run.get("stop_reason")
+    assert run["record"]["mcap_mode"] == "close" and run["record"]["mcap"] == "run.mcap"
+    assert not list(out.glob("*.spool")) and (out / "can.asc").exists()
+    got = _read_mcap(out / "run.mcap")
+    assert len(got["/pose"]) == run["rows"]
+    with __import__("can").LogReader(str(out / "can.asc")) as reader:
+        assert len(got["/can"]) == sum(1 for m in reader if not m.is_error_frame)
+
+
+async def _identify_client(port: int, proc: subprocess.Popen) -> dict:
+    return await _client(port, 120.0, proc, done=lambda r: len(r["messages"]) == len(
+        r["channels"]) > 0 and len(r["messages"].get("/cylinder", [])) > 20)
+
+
+def test_identify_friction_monitor(tmp_path):
+    """identify-friction --monitor: its own channels (the cylinder's samples, the drive, the 3-D
+    stand, events), served while the protocol runs; a bad value refused in one line."""
+    import jsonschema
+
+    from stewart_hil.monitor.identify import IDENTIFY_CHANNELS
+
+    short = ["identify.weights_kg=[10, 40]", "identify.velocities_mps=[0.004, 0.02, 0.1]",
+             "identify.repeats=[1]"]
+    sets = sum((["--set", s] for s in short), [])
+    r = subprocess.run([str(EXE), "identify-friction", "--monitor", "1:2:3", "--out",
+                        str(tmp_path / "bad"), *sets], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "--monitor" in r.stderr, r.stderr
+    port = free_tcp_port()
+    proc = subprocess.Popen([str(EXE), "identify-friction", "--no-plots", "--out",
+                             str(tmp_path / "id"), "--monitor", str(port), *sets],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        res = asyncio.run(_identify_client(port, proc))
+        log, _ = proc.communicate(timeout=600)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, log
+    assert set(res["channels"]) == {c.topic for c in IDENTIFY_CHANNELS}
+    assert set(res["messages"]) == set(res["channels"])
+    for topic, ch in res["channels"].items():
+        for _, msg in res["messages"][topic][:10]:
+            jsonschema.validate(msg, json.loads(ch["schema"]))
+    events = [m["message"] for _, m in res["messages"]["/events"]]
+    assert any("identification started" in e for e in events), events
+    assert res["listening"] == ["127.0.0.1"]

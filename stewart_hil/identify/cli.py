@@ -36,6 +36,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="identify several cylinders, one protocol run each: 'all' or indices "
                         "into can.node_ids such as 0,3,5; writes one friction.yaml with a law "
                         "per leg (default: the single cylinder identify.node_index)")
+    p.add_argument("--monitor", metavar="[HOST:]PORT",
+                   help="serve the live view to Foxglove (WebSocket) on PORT of 127.0.0.1, or of "
+                        "HOST when given (docs/monitor.md); one cylinder (not with --cylinders)")
     p.add_argument("--jobs", type=int, default=1,
                    help="with --cylinders and the in-process rig: cylinders identified at a "
                         "time in worker processes (default 1)")
@@ -99,6 +102,15 @@ def cmd_identify_friction(args: argparse.Namespace) -> int:
             console.print(f"  {s.label(len(plan.strokes))}: {s.start_m:.3f} -> {s.end_m:.3f} m, "
                           f"window {s.measure_s:.2f} s")
         return 0
+    monitor = None
+    if getattr(args, "monitor", None) is not None:
+        from stewart_hil.cli import monitor_address
+        from stewart_hil.errors import ConfigError
+
+        if getattr(args, "cylinders", None) or getattr(args, "analyse", None):
+            raise ConfigError("--monitor", args.monitor, "the live view follows one protocol run "
+                                                         "(not with --cylinders or --analyse)")
+        monitor = monitor_address(args)
     out = Path(args.out) if getattr(args, "out", None) else None
     in_process = in_process_interface(cfg["can"]["interface"])
     if in_process and not getattr(args, "analyse", None):
@@ -135,7 +147,7 @@ def cmd_identify_friction(args: argparse.Namespace) -> int:
             outcome = identify(cfg, out, in_process=in_process, lockstep=args.lockstep,
                                on_stroke=on_stroke, echo=lambda line: console.print(line,
                                                                                     markup=False),
-                               plots=not args.no_plots, wrap_changer=wrap)
+                               plots=not args.no_plots, wrap_changer=wrap, monitor=monitor)
     report.print_summary(outcome.fit, outcome.truth, console)
     if outcome.timing:
         t = outcome.timing

@@ -8,13 +8,21 @@ import copy
 import itertools
 import json
 import os
+import struct
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
 from stewart_hil.config.loader import Config
-from stewart_hil.identify.analysis import FitResult, Point, Recording, extract_points, fit_friction
+from stewart_hil.identify.analysis import (
+    FitResult,
+    Point,
+    Recording,
+    RecordingBuilder,
+    extract_points,
+    fit_friction,
+)
 from stewart_hil.identify.protocol import Plan, describe, load_plan
 from stewart_hil.identify.runner import Runner, StrokeHook
 from stewart_hil.identify.weights import InteractiveWeightChanger, RigWeightChanger, WeightChanger
@@ -86,7 +94,8 @@ def identify(cfg: Config, out_dir: str | Path | None = None, *, in_process: bool
              lockstep: bool | None = None, changer: WeightChanger | None = None,
              on_stroke: StrokeHook | None = None, echo: Callable[[str], None] | None = None,
              plots: bool = True, wrap_changer: Callable[[WeightChanger], WeightChanger] | None
-             = None, on_finish: Callable[[Any, Any], None] | None = None) -> Outcome:
+             = None, on_finish: Callable[[Any, Any], None] | None = None,
+             monitor: Any = None) -> Outcome:
     """Plan, check (refuses before anything moves), run, analyse, fit and write the outputs.
 
     ``in_process`` (default: ``can.interface`` is ``virtual``): start the single-cylinder rig in
@@ -95,8 +104,65 @@ def identify(cfg: Config, out_dir: str | Path | None = None, *, in_process: bool
     operator at each weight change. ``lockstep`` (default: ``in_process``): SYNC as soon as the
     TPDOs are in; otherwise SYNC paced at ``identify.period_s``. ``on_finish(rig, drive)`` is
     called after the last stroke, before anything is stopped (tests inspect the rig there; rig
-    is None for an external drive)."""
+    is None for an external drive). ``monitor`` (a :class:`stewart_hil.monitor.MonitorAddress`):
+    the live view in Foxglove (stewart_hil.monitor.identify), listening before anything moves."""
     plan = load_plan(cfg)                       # ProtocolRefused before anything moves
+    p = plan.protocol
+    live = _start_monitor(cfg, plan, monitor)   # ConfigError (--monitor) before anything moves
+    try:
+        return _identify(cfg, plan, out_dir, in_process, lockstep, changer, on_stroke, echo,
+                         plots, wrap_changer, on_finish, live)
+    finally:
+        if live is not None:
+            live[0].stop()
+            live[1].close()
+
+
+def _start_monitor(cfg: Config, plan: Plan, addr: Any) -> tuple[Any, Any] | None:
+    """The live view's ring and monitor process (None without an address)."""
+    if addr is None:
+        return None
+    from stewart_hil.identify.analysis import COLUMNS
+    from stewart_hil.monitor.identify import IdentifySettings
+    from stewart_hil.monitor.live import Monitor
+    from stewart_hil.spool import Ring
+
+    ring = Ring(8 * len(COLUMNS), name="identify")
+    mon = cfg["run"]["monitor"]
+    m = Monitor(addr, ring.fd, list(COLUMNS), IdentifySettings.from_plan(cfg, plan),
+                rate_hz=float(mon["rate_hz"]), queue=int(mon["queue"]),
+                client_backlog=int(mon["client_backlog"]), kind="identify",
+                title="stewart-hil identify-friction")
+    try:
+        m.start()
+    except BaseException:
+        ring.close()
+        raise
+    return m, ring
+
+
+class _TappedBuilder(RecordingBuilder):
+    """The runner's recording, each sample also put into the live view's ring (ten float64
+    copied into shared memory on the loop's thread: about a microsecond)."""
+
+    def __init__(self, capacity: int, ring: Any) -> None:
+        super().__init__(capacity)
+        self._ring = ring
+        self._pack = struct.Struct("<10d").pack
+
+    def append(self, t: float, stroke: int, phase: int, v_cmd: float, x: float, v: float,
+               force: float, torque_pm: int, statusword: int, weight: float) -> None:
+        super().append(t, stroke, phase, v_cmd, x, v, force, torque_pm, statusword, weight)
+        self._ring.put(self._pack(t, stroke, phase, v_cmd, x, v, force, torque_pm, statusword,
+                                  weight))
+
+
+def _identify(cfg: Config, plan: Plan, out_dir: str | Path | None, in_process: bool | None,
+              lockstep: bool | None, changer: WeightChanger | None, on_stroke: StrokeHook | None,
+              echo: Callable[[str], None] | None, plots: bool,
+              wrap_changer: Callable[[WeightChanger], WeightChanger] | None,
+              on_finish: Callable[[Any, Any], None] | None, live: tuple[Any, Any] | None
+              ) -> Outcome:
     p = plan.protocol
     out = Path(out_dir) if out_dir is not None else default_out_dir(cfg)
     out.mkdir(parents=True, exist_ok=True)
@@ -145,6 +211,8 @@ def identify(cfg: Config, out_dir: str | Path | None = None, *, in_process: bool
     asks = not in_process or p.weight_change == "prompt"
     idle = (lambda: time.sleep(p.period_s)) if (lockstep and asks) else None
     runner = Runner(plan, drive, changer, on_stroke=on_stroke, idle=idle)
+    if live is not None:
+        runner.rec = _TappedBuilder(runner.rec.buf.shape[0], live[1])
     t0 = time.perf_counter()
     rec: Recording | None = None
     error: BaseException | None = None

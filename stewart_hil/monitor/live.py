@@ -47,32 +47,35 @@ START_TIMEOUT_S = 30.0
 
 
 class Monitor:
-    """Context manager: with an address, the child process serves ``record``'s rows (and the CAN
-    frames of the ring ``can_fd``) until the block ends. :meth:`start` raises ConfigError
-    (``--monitor``) when the server cannot listen."""
+    """Context manager: with an address, the child process serves the rows of the ring ``fd``
+    (float64 rows of ``columns``; a Spool ring: stewart_hil.spool) and the EMCY/boot-up frames of
+    the CAN log's ring ``can_fd`` until the block ends. :meth:`start` raises ConfigError
+    (``option``) when the server cannot listen. ``kind``: ``run`` (the run loop's rows,
+    :class:`~stewart_hil.monitor.channels.Messages`) or ``identify`` (the friction
+    identification's samples, :class:`~stewart_hil.monitor.identify.IdentifyMessages`)."""
 
-    def __init__(self, addr: MonitorAddress | None, record: Any, settings: Any, *,
-                 can_fd: int | None = None, rate_hz: float = 50.0, queue: int = 64,
-                 client_backlog: int = 1024, title: str = "stewart-hil",
-                 option: str = "--monitor") -> None:
+    def __init__(self, addr: MonitorAddress | None, fd: int | None, columns: list[str],
+                 settings: Any, *, can_fd: int | None = None, rate_hz: float = 50.0,
+                 queue: int = 64, client_backlog: int = 1024, title: str = "stewart-hil",
+                 option: str = "--monitor", kind: str = "run", t0_ns: int | None = None) -> None:
         self.addr = addr
-        self.record = record
+        self.fd = fd
+        self.columns = list(columns)
         self.settings = settings
         self.can_fd = can_fd
         self.option = option
         self.args = {"rate_hz": float(rate_hz), "queue": int(queue),
-                     "client_backlog": int(client_backlog), "title": title}
+                     "client_backlog": int(client_backlog), "title": title, "kind": kind,
+                     "t0_ns": int(t0_ns) if t0_ns is not None else time.time_ns()}
         self.proc: subprocess.Popen[bytes] | None = None
         self.port: int | None = None
 
     def start(self) -> "Monitor":
-        if self.addr is None or self.record is None:
+        if self.addr is None or self.fd is None:
             return self
-        fds = [self.record.spool.fd] + ([self.can_fd] if self.can_fd is not None else [])
-        spec = dict(self.args, host=self.addr.host, port=self.addr.port,
-                    fd=self.record.spool.fd, can_fd=self.can_fd,
-                    columns=str(self.record.dir / "run.columns.json"),
-                    settings=self.settings.to_json())
+        fds = [self.fd] + ([self.can_fd] if self.can_fd is not None else [])
+        spec = dict(self.args, host=self.addr.host, port=self.addr.port, fd=self.fd,
+                    can_fd=self.can_fd, columns=self.columns, settings=self.settings.to_json())
         try:
             self.proc = subprocess.Popen(
                 [sys.executable, "-m", "stewart_hil.monitor.live", json.dumps(spec)],
@@ -182,21 +185,21 @@ def main(spec_json: str) -> int:
         return 2
     import numpy as np
 
-    from stewart_hil.monitor.channels import (
-        LIVE_CHANNELS,
-        LOG,
-        SCENE,
-        STATS,
-        TF,
-        Messages,
-        MonitorSettings,
-    )
+    from stewart_hil.monitor.channels import LOG, SCENE, STATS
     from stewart_hil.monitor.mcap import SPOOL
 
-    cols = json.loads(Path(spec["columns"]).read_text())
+    cols = spec["columns"]
     nc = len(cols)
-    settings = MonitorSettings.from_json(spec["settings"])
-    msgs = Messages(settings, cols)
+    if spec.get("kind") == "identify":
+        from stewart_hil.monitor.identify import IDENTIFY_CHANNELS as channels
+        from stewart_hil.monitor.identify import IdentifyMessages, IdentifySettings
+
+        msgs: Any = IdentifyMessages(IdentifySettings.from_json(spec["settings"]), cols)
+    else:
+        from stewart_hil.monitor.channels import LIVE_CHANNELS as channels
+        from stewart_hil.monitor.channels import Messages, MonitorSettings
+
+        msgs = Messages(MonitorSettings.from_json(spec["settings"]), cols)
     ctx = foxglove.Context()
     try:
         server = foxglove.start_server(name=spec["title"], host=spec["host"], port=spec["port"],
@@ -209,7 +212,7 @@ def main(spec_json: str) -> int:
     chans = {c.topic: foxglove.Channel(
         c.topic, schema=foxglove.Schema(name=c.schema_name, encoding="jsonschema",
                                         data=c.schema_bytes()),
-        message_encoding="json", context=ctx) for c in LIVE_CHANNELS}
+        message_encoding="json", context=ctx) for c in channels}
     rows = _Ring(int(spec["fd"]))
     frames = _Ring(int(spec["can_fd"])) if spec.get("can_fd") is not None else None
     print(f"READY {server.port}", flush=True)
@@ -218,7 +221,7 @@ def main(spec_json: str) -> int:
     step = 1.0 / rate
     queue: collections.deque[Any] = collections.deque()
     qmax = max(1, int(spec["queue"]))
-    t0_ns = time.time_ns()          # replaced by the record's start at the first row
+    t0_ns = int(spec["t0_ns"])      # the record's start (wall clock): log time t0 + t
     stats = {"rows_read": 0, "rows_missed": 0, "samples_published": 0, "samples_dropped": 0,
              "frames_read": 0, "frames_missed": 0, "rate_hz": rate, "queue": qmax}
     next_sample = -1e300
@@ -227,10 +230,6 @@ def main(spec_json: str) -> int:
     wake = [sys.stdin]
     parent = os.getppid()
     i_t = msgs.i_t
-    try:
-        t0_ns = os.stat(spec["columns"]).st_mtime_ns
-    except OSError:
-        pass
 
     def log(ns: int, level: int, text: str) -> None:
         chans[LOG.topic].log(msgs.log(ns, level, text), log_time=ns)
@@ -287,7 +286,6 @@ def main(spec_json: str) -> int:
             chans[STATS.topic].log(json.dumps(stats).encode(), log_time=last_ns or
                                    time.time_ns())
             last_stats = now
-        _ = TF
     time.sleep(0.2)             # let the server flush the last messages
     server.stop()
     return 0

@@ -222,7 +222,10 @@ def follow(spec: dict[str, Any], wake: Any = None) -> dict[str, Any]:
     part = run_dir / (RUN_MCAP + ".part")
     rows_fh = open(run_dir / "run.bin", "rb")
     spool = spec.get("can_spool")
-    can_fh = open(spool, "rb") if spool and Path(spool).exists() else None
+    if spec.get("can_fd") is not None:        # opened by the run before the spool was removed
+        can_fh: BinaryIO | None = os.fdopen(int(spec["can_fd"]), "rb")
+    else:
+        can_fh = open(spool, "rb") if spool and Path(spool).exists() else None
     rows_t, can_t = _Tail(rows_fh, nc * 8), (_Tail(can_fh, SPOOL.size) if can_fh else None)
     parent = os.getppid()
     poll = float(spec.get("poll_s", 0.05))
@@ -272,17 +275,19 @@ class McapProcess:
     once run.bin and the CAN spool are final (the record and the CAN log closed)."""
 
     def __init__(self, run_dir: Path, settings: MonitorSettings, can_spool: Path | None,
-                 sync0: int, rate_hz: float, metadata: dict[str, str] | None = None) -> None:
+                 sync0: int, rate_hz: float, metadata: dict[str, str] | None = None,
+                 can_fd: int | None = None) -> None:
         self.spec = {"run_dir": str(run_dir), "settings": settings.to_json(),
                      "can_spool": str(can_spool) if can_spool else None, "sync0": int(sync0),
                      "rate_hz": float(rate_hz), "metadata": metadata or {},
-                     "t0_ns": t0_ns_of(run_dir)}
+                     "t0_ns": t0_ns_of(run_dir), "can_fd": can_fd}
         self.proc: subprocess.Popen[bytes] | None = None
         self.result: dict[str, Any] = {"file": None}
         try:
             self.proc = subprocess.Popen(
                 [sys.executable, "-m", "stewart_hil.monitor.mcap", json.dumps(self.spec)],
-                stdin=subprocess.PIPE, stdout=subprocess.PIPE, close_fds=True)
+                stdin=subprocess.PIPE, stdout=subprocess.PIPE, close_fds=True,
+                pass_fds=(can_fd,) if can_fd is not None else ())
         except OSError as exc:
             self.result["error"] = f"writer not started: {exc}"
 

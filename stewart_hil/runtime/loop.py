@@ -247,6 +247,8 @@ def run(cfg: "Config", opts: RunOptions, *, bus: "can.BusABC | None" = None,
     loop: CycleLoop | None = None
     record: RunRecord | None = None
     mcap_proc: Any = None
+    mcap_mode = "off"
+    sync0 = 0
     monitor: Any = None
     stats = RunStats(cfg)
     old_handlers: dict[int, Any] = {}
@@ -295,7 +297,10 @@ def run(cfg: "Config", opts: RunOptions, *, bus: "can.BusABC | None" = None,
         if stop.reason is not None:          # a signal during the start-up: nothing moved
             raise KeyboardInterrupt
         record = RunRecord(out_dir, record_columns(), stats.update)
-        mcap_proc = _start_mcap(cfg, opts, hw, record, period)
+        mcap_mode = _mcap_mode(cfg, opts)
+        sync0 = int(hw.cycle)
+        if mcap_mode == "during":
+            mcap_proc = _start_mcap(cfg, opts, hw, record, period, sync0)
         monitor = _start_monitor(cfg, opts, hw, record, echo)   # ConfigError: refused
         rt_report = apply_realtime(cfg["run"]["realtime"], enable=not opts.lockstep)
         for line in rt_report.lines():
@@ -340,6 +345,7 @@ def run(cfg: "Config", opts: RunOptions, *, bus: "can.BusABC | None" = None,
             monitor.stop()          # it publishes the rows it has not read yet, then ends
         text = opts.text if opts.text is not None else (
             record is not None and record.n * period <= float(cfg["run"]["record"]["text_max_s"]))
+        can_fh = _hold_spool(hw) if mcap_mode == "close" and record is not None else None
         try:
             if hw.state.value in ("active", "fault"):
                 problems += hw.deactivate(quick_stop=stop.fault)
@@ -358,7 +364,9 @@ def run(cfg: "Config", opts: RunOptions, *, bus: "can.BusABC | None" = None,
                     summary["timing"].update(_parts(loop, acc0, acc1))
                 summary["exit_code"] = _exit_code(stop, refusal)
                 record.close(summary, text=bool(text), on_rows_final=lambda: _finish_mcap(
-                    mcap_proc))
+                    mcap_proc, cfg, opts, hw, record, period, mcap_mode, sync0, can_fh))
+                if can_fh is not None:
+                    can_fh.close()
                 if opts.plots:
                     _plots(out_dir, period, f"{opts.trajectory} / {opts.controller}")
                 summary["close_s"] = time.perf_counter() - t_end
@@ -705,22 +713,34 @@ def _monitor_settings(cfg: "Config", opts: RunOptions) -> Any:
     return MonitorSettings.from_config(cfg, opts.controller)
 
 
+def _mcap_mode(cfg: "Config", opts: RunOptions) -> str:
+    """When run.mcap is written (``run.record.mcap``, docs/monitor.md): ``during`` the run by a
+    process that follows run.bin and the CAN spool, ``close`` (from them once final), ``off``
+    (``stewart-hil export`` writes it). ``auto``: during a lockstep run (no deadline to share the
+    CPU with), at close in real time (measured: the writer needs about a third of a core at
+    1.57 ms on a 2-core machine). ``opts.mcap`` False: off (campaigns)."""
+    if opts.mcap is False:
+        return "off"
+    mode = str(cfg["run"]["record"]["mcap"])
+    if mode == "auto":
+        return "during" if opts.lockstep else "close"
+    return mode
+
+
 def _start_mcap(cfg: "Config", opts: RunOptions, hw: Any, record: RunRecord,
-                period: float) -> Any:
-    """run.mcap's writer process (stewart_hil.monitor.mcap), unless ``opts.mcap`` /
-    ``run.record.mcap`` says no: another process that follows run.bin and the CAN spool."""
-    want = opts.mcap if opts.mcap is not None else bool(cfg["run"]["record"]["mcap"])
-    if not want:
-        return None
+                period: float, sync0: int, can_fh: Any = None) -> Any:
+    """run.mcap's writer process (stewart_hil.monitor.mcap): it follows run.bin and the CAN
+    spool (started before the loop) or reads them once final (started at close)."""
     from stewart_hil.monitor.mcap import McapProcess
 
     rec = hw.recorder
     return McapProcess(record.dir, _monitor_settings(cfg, opts),
-                       rec.spool_path if rec is not None else None, int(hw.cycle),
+                       rec.spool_path if rec is not None else None, sync0,
                        float(cfg["run"]["monitor"]["rate_hz"]),
                        {"trajectory": str(opts.trajectory), "controller": opts.controller,
                         "period_s": repr(period), "lockstep": str(bool(opts.lockstep)),
-                        "dry_run": str(bool(opts.dry_run))})
+                        "dry_run": str(bool(opts.dry_run))},
+                       can_fd=can_fh.fileno() if can_fh is not None else None)
 
 
 def _start_monitor(cfg: "Config", opts: RunOptions, hw: Any, record: RunRecord,
@@ -734,8 +754,10 @@ def _start_monitor(cfg: "Config", opts: RunOptions, hw: Any, record: RunRecord,
 
     mon = cfg["run"]["monitor"]
     rec = hw.recorder
-    monitor = Monitor(opts.monitor, record, _monitor_settings(cfg, opts),
-                      can_fd=rec.ring_fd if rec is not None else None,
+    from stewart_hil.monitor.mcap import t0_ns_of
+
+    monitor = Monitor(opts.monitor, record.spool.fd, record.columns, _monitor_settings(cfg, opts),
+                      can_fd=rec.ring_fd if rec is not None else None, t0_ns=t0_ns_of(record.dir),
                       rate_hz=float(mon["rate_hz"]), queue=int(mon["queue"]),
                       client_backlog=int(mon["client_backlog"]),
                       title=f"stewart-hil {Path(str(opts.trajectory)).stem} / {opts.controller}")
@@ -745,12 +767,31 @@ def _start_monitor(cfg: "Config", opts: RunOptions, hw: Any, record: RunRecord,
     return monitor
 
 
-def _finish_mcap(proc: Any) -> dict[str, Any]:
-    """run.bin and the CAN spool are final: let run.mcap's writer finish (run.json ``record``)."""
+def _hold_spool(hw: Any) -> Any:
+    """The CAN spool opened for reading before the CAN log is closed (which removes the spool
+    once it is converted to its text form): run.mcap written at close reads the frames here."""
+    rec = hw.recorder
+    try:
+        return open(rec.spool_path, "rb") if rec is not None else None
+    except OSError:
+        return None
+
+
+def _finish_mcap(proc: Any, cfg: "Config", opts: RunOptions, hw: Any, record: RunRecord,
+                 period: float, mode: str, sync0: int, can_fh: Any = None) -> dict[str, Any]:
+    """run.bin and the CAN spool are final: let run.mcap's writer finish, or (``close``) write it
+    now for a run no longer than ``run.record.text_max_s`` (run.json ``record``)."""
+    if proc is None and mode == "close":
+        if record.n * period > float(cfg["run"]["record"]["text_max_s"]):
+            return {"mcap": None, "mcap_mode": mode,
+                    "mcap_note": "run longer than run.record.text_max_s: stewart-hil export DIR "
+                                 "writes run.mcap"}
+        proc = _start_mcap(cfg, opts, hw, record, period, sync0, can_fh)
     if proc is None:
         return {"mcap": None}
     res = proc.finish()
-    return {"mcap": res.get("file") and "run.mcap", "mcap_writer": res}
+    return {"mcap": "run.mcap" if res.get("file") else None, "mcap_mode": mode,
+            "mcap_writer": res}
 
 
 def _exit_code(stop: _StopRequest, refusal: BaseException | None) -> int:
