@@ -298,12 +298,17 @@ _PHASE_JSON = {k: f'"{v}"' for k, v in PHASE_NAMES.items()}
 _HEAD = '"cycle":%s,"t":%s,"phase":%s'
 
 
+#: a float field: 17 significant digits round-trip a double exactly (and format 2.3x faster than
+#: float.__repr__, which the ``json`` module uses)
+F = "%.17g"
+
+
 def _six(names: Sequence[str]) -> str:
-    return "{" + ",".join(f'"{k}":%s' for k in names) + "}"
+    return "{" + ",".join(f'"{k}":{F}' for k in names) + "}"
 
 
-def _arr(n: int = N) -> str:
-    return "[" + ",".join(["%s"] * n) + "]"
+def _arr(n: int = N, f: str = F) -> str:
+    return "[" + ",".join([f] * n) + "]"
 
 
 def _bool(b: bool) -> str:
@@ -325,17 +330,19 @@ _T_LEGS = ("{" + _HEAD + ',"length_desired_m":' + _arr() + ',"length_m":' + _arr
 _T_FRICTION = ("{" + _HEAD + "".join(f',"{k}":' + _arr() for k in (
     "coulomb_n", "coulomb_lo_n", "coulomb_hi_n", "viscous_nspm", "viscous_lo_nspm",
     "viscous_hi_nspm", "load_n")) + ',"moving":%s}')
-_T_DRIVES = ("{" + _HEAD + ',"node_id":' + _arr() + ',"statusword":' + _arr() + ',"state":'
-             + _arr() + ',"tpdo_age":' + _arr() + ',"max_age":%s,"flags":%s,"flag_names":%s,'
-             '"status":%s}')
-_T_TIMING = ("{" + _HEAD + ',"lateness_us":%s,"compute_us":%s,"tpdo_latency_us":%s,'
-             '"rpdo_send_us":%s,"cycle_us":%s}')
-_T_XF = ('{"timestamp":{"sec":%s,"nsec":%s},"parent_frame_id":"{parent}","child_frame_id":'
-         '"{child}","translation":{"x":%s,"y":%s,"z":%s},"rotation":{"x":%s,"y":%s,"z":%s,'
-         '"w":%s}}')
-_T_ROD = ('{"timestamp":{"sec":%s,"nsec":%s},"parent_frame_id":"{parent}","child_frame_id":'
-          '"{child}","translation":{"x":0.0,"y":0.0,"z":%s},"rotation":{"x":0.0,"y":0.0,'
+_T_DRIVES = ("{" + _HEAD + ',"node_id":' + _arr(f="%s") + ',"statusword":' + _arr(f="%s")
+             + ',"state":' + _arr(f="%s") + ',"tpdo_age":' + _arr() + ',"max_age":' + F
+             + ',"flags":%s,"flag_names":%s,"status":%s}')
+_T_TIMING = ("{" + _HEAD + f',"lateness_us":{F},"compute_us":{F},"tpdo_latency_us":{F},'
+             f'"rpdo_send_us":{F},"cycle_us":{F}}}')
+_T_XF = ('{"timestamp":{"sec":%d,"nsec":%d},"parent_frame_id":"{parent}","child_frame_id":'
+         '"{child}","translation":{"x":%.17g,"y":%.17g,"z":%.17g},"rotation":{"x":%.17g,'
+         '"y":%.17g,"z":%.17g,"w":%.17g}}')
+_T_ROD = ('{"timestamp":{"sec":%d,"nsec":%d},"parent_frame_id":"{parent}","child_frame_id":'
+          '"{child}","translation":{"x":0.0,"y":0.0,"z":%.17g},"rotation":{"x":0.0,"y":0.0,'
           '"z":0.0,"w":1.0}}')
+_T_CAN = ('{"timestamp":{"sec":%d,"nsec":%d},"id":%d,"dlc":%d,"rx":%s,"data":[%s],"kind":"%s",'
+          '"node":%d}')
 
 
 def _xf(t: str, parent: str, child: str) -> str:
@@ -383,6 +390,14 @@ class Messages:
         self.fv_hi = list(settings.viscous_hi)
         self.node_ids = list(settings.node_ids)
         self.dumps = json.JSONEncoder(separators=(",", ":")).encode
+        # the viscous set is fixed: its text once
+        fv = ",".join(F % x for x in self.fv_lo), ",".join(F % x for x in self.fv_hi)
+        self._t_friction = (
+            _T_FRICTION.replace('"viscous_lo_nspm":' + _arr(), f'"viscous_lo_nspm":[{fv[0]}]')
+            .replace('"viscous_hi_nspm":' + _arr(), f'"viscous_hi_nspm":[{fv[1]}]')
+            .replace('"moving":%s', f'"moving":{_bool(settings.moving_bounds)}'))
+        self._i_edges = [self.i_phase, self.i_flags, self.i_status] + list(range(
+            self.sw.start, self.sw.stop))
         self._base_l = self.base.tolist()
         parts = [_xf(_T_XF, self.BASE, self.TOP), _xf(_T_XF, self.BASE, self.TOP_DESIRED)]
         for i in range(N):
@@ -390,6 +405,7 @@ class Messages:
         self._t_tf = '{"transforms":[' + ",".join(parts) + "]}"
         # event edges: the last row's phase, flags, status and statuswords
         self._last: dict[str, Any] | None = None
+        self._last_edges: np.ndarray | None = None
 
     # -- per-row channels ------------------------------------------------------------------------
 
@@ -432,8 +448,8 @@ class Messages:
                        int(fk_iter) if fk_iter == fk_iter else 0),
             _T_ERR % (*head, *e, *ey, _bool(v[self.i_window] == 1.0)),
             _T_LEGS % (*head, *v[self.y_d], *v[self.y], *v[self.u]),
-            _T_FRICTION % (*head, *v[self.fc], *lo.tolist(), *hi.tolist(), *v[self.fv],
-                           *self.fv_lo, *self.fv_hi, *v[self.fl], _bool(self.s.moving_bounds)),
+            self._t_friction % (*head, *v[self.fc], *lo.tolist(), *hi.tolist(), *v[self.fv],
+                                *v[self.fl]),
             _T_DRIVES % (*head, *self.node_ids, *(int(w) if w == w else "null" for w in sws),
                          *(f'"{_state(w)}"' for w in sws), *v[self.age], v[self.i_max_age],
                          flags, json.dumps(_flag_names(flags)),
@@ -531,6 +547,22 @@ class Messages:
         return self.dumps({"timestamp": stamp(ns), "level": level, "message": message,
                            "name": "stewart-hil", "file": "", "line": 0}).encode()
 
+    def events_block(self, rows: np.ndarray) -> list[tuple[int, int, str]]:
+        """(row index, level, message) of the events of consecutive rows: :meth:`events` only for
+        the rows where a column it watches changed (the others have nothing to say)."""
+        if rows.shape[0] == 0:
+            return []
+        e = np.nan_to_num(rows[:, self._i_edges], nan=-1.0)
+        changed = np.empty(rows.shape[0], dtype=bool)
+        changed[1:] = (e[1:] != e[:-1]).any(axis=1)
+        last = self._last
+        changed[0] = last is None or bool((e[0] != self._last_edges).any())
+        out: list[tuple[int, int, str]] = []
+        for i in np.flatnonzero(changed):
+            out.extend((int(i), lvl, text) for lvl, text in self.events(rows[i]))
+        self._last_edges = e[-1]
+        return out
+
     def events(self, r: np.ndarray) -> list[tuple[int, str]]:
         """(level, message) of what changed from the last row given to this method: the phase,
         a drive's CiA 402 state (a fault as an error, with the master's wording), the safety
@@ -580,11 +612,10 @@ class Messages:
     # -- CAN frames ----------------------------------------------------------------------------------
 
     def can_frame(self, ts: float, cid: int, dlc: int, flags: int, data: bytes) -> bytes:
-        kind, node = can_kind(cid)
-        ns = int(round(ts * 1e9))
-        return self.dumps({"timestamp": stamp(max(ns, 0)), "id": cid, "dlc": dlc,
-                           "rx": bool(flags & 1), "data": list(data[:dlc]), "kind": kind,
-                           "node": node}).encode()
+        kind, node = _KIND_OF.get(cid) or can_kind(cid)
+        sec, nsec = divmod(max(int(round(ts * 1e9)), 0), 1_000_000_000)
+        return (_T_CAN % (sec, nsec, cid, dlc, "true" if flags & 1 else "false",
+                          ",".join(map(str, data[:dlc])), kind, node)).encode()
 
     def can_event(self, cid: int, dlc: int, data: bytes, started: bool = True
                   ) -> tuple[int, str] | None:
@@ -611,7 +642,7 @@ _KINDS = ((0x080, 0x080, "SYNC"), (0x081, 0x0FF, "EMCY"), (0x180, 0x1FF, "TPDO1"
           (0x700, 0x77F, "HEARTBEAT"))
 
 
-def can_kind(cid: int) -> tuple[str, int]:
+def can_kind(cid: int) -> tuple[str, int]:  # noqa: D401
     """The CiA 301 function of an 11-bit id and its node (0 for broadcasts)."""
     if cid == 0:
         return "NMT", 0
@@ -619,3 +650,7 @@ def can_kind(cid: int) -> tuple[str, int]:
         if lo <= cid <= hi:
             return name, (0 if name == "SYNC" else cid & 0x7F)
     return "OTHER", 0
+
+
+#: every 11-bit id's kind and node, computed once
+_KIND_OF = {cid: can_kind(cid) for cid in range(0x800)}

@@ -155,6 +155,9 @@ class IdentifyMessages:
                            "name": "stewart-hil identify-friction", "file": "",
                            "line": 0}).encode()
 
+    def events_block(self, rows: np.ndarray) -> list[tuple[int, int, str]]:
+        return [(i, lvl, text) for i, r in enumerate(rows) for lvl, text in self.events(r)]
+
     def events(self, r: np.ndarray) -> list[tuple[int, str]]:
         v = self._vals(r)
         stroke = int(v["stroke"]) if v["stroke"] == v["stroke"] else -1

@@ -247,11 +247,11 @@ def main(spec_json: str) -> int:
         last_ns = None
         if n:
             block = np.frombuffer(data, dtype=np.float64).reshape(n, nc)
+            for i, level, text in msgs.events_block(block):
+                log(t0_ns + int(round(float(block[i, i_t]) * 1e9)), level, text)
             for r in block:
                 t = float(r[i_t])
                 ns = t0_ns + int(round(t * 1e9))
-                for level, text in msgs.events(r):
-                    log(ns, level, text)
                 if t >= next_sample:
                     next_sample = t + step if t - next_sample > step else next_sample + step
                     queue.append((ns, r.copy()))

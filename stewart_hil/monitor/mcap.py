@@ -115,7 +115,10 @@ class McapBuilder:
     def add_rows(self, rows: np.ndarray) -> None:
         m = self.m
         it = m.i_t
-        for r in rows:
+        events: dict[int, list[tuple[int, str]]] = {}
+        for i, level, text in m.events_block(rows):
+            events.setdefault(i, []).append((level, text))
+        for k, r in enumerate(rows):
             t = float(r[it])
             ns = self.t0 + int(round(t * 1e9))
             if self.sync0 is None:
@@ -129,7 +132,7 @@ class McapBuilder:
             if t >= self.next_scene:
                 self._add(SCENE.topic, ns, m.scene(ns))
                 self.next_scene = t + 1.0
-            for level, text in m.events(r):
+            for level, text in events.get(k, ()):
                 self._add(LOG.topic, ns, m.log(ns, level, text))
         self.rows += rows.shape[0]
 
