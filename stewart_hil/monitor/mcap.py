@@ -225,7 +225,7 @@ def follow(spec: dict[str, Any], wake: Any = None) -> dict[str, Any]:
     part = run_dir / (RUN_MCAP + ".part")
     rows_fh = open(run_dir / "run.bin", "rb")
     spool = spec.get("can_spool")
-    if spec.get("can_fd") is not None:        # opened by the run before the spool was removed
+    if spec.get("can_fd") is not None:        # opened by the run: the spool may be gone by now
         can_fh: BinaryIO | None = os.fdopen(int(spec["can_fd"]), "rb")
     else:
         can_fh = open(spool, "rb") if spool and Path(spool).exists() else None
@@ -278,21 +278,31 @@ class McapProcess:
     once run.bin and the CAN spool are final (the record and the CAN log closed)."""
 
     def __init__(self, run_dir: Path, settings: MonitorSettings, can_spool: Path | None,
-                 sync0: int, rate_hz: float, metadata: dict[str, str] | None = None,
-                 can_fd: int | None = None) -> None:
+                 sync0: int, rate_hz: float, metadata: dict[str, str] | None = None) -> None:
         self.spec = {"run_dir": str(run_dir), "settings": settings.to_json(),
                      "can_spool": str(can_spool) if can_spool else None, "sync0": int(sync0),
                      "rate_hz": float(rate_hz), "metadata": metadata or {},
-                     "t0_ns": t0_ns_of(run_dir), "can_fd": can_fd}
+                     "t0_ns": t0_ns_of(run_dir)}
         self.proc: subprocess.Popen[bytes] | None = None
         self.result: dict[str, Any] = {"file": None}
+        # the spool is opened here and the descriptor handed over: the CAN log's close removes
+        # the spool once converted, possibly before the child has started
+        fh = None
+        try:
+            fh = open(can_spool, "rb") if can_spool is not None else None
+        except OSError:
+            fh = None
+        self.spec["can_fd"] = fh.fileno() if fh is not None else None
         try:
             self.proc = subprocess.Popen(
                 [sys.executable, "-m", "stewart_hil.monitor.mcap", json.dumps(self.spec)],
                 stdin=subprocess.PIPE, stdout=subprocess.PIPE, close_fds=True,
-                pass_fds=(can_fd,) if can_fd is not None else ())
+                pass_fds=(fh.fileno(),) if fh is not None else ())
         except OSError as exc:
             self.result["error"] = f"writer not started: {exc}"
+        finally:
+            if fh is not None:
+                fh.close()
 
     def finish(self, timeout: float = FINISH_TIMEOUT_S) -> dict[str, Any]:
         """Tell the writer the files are final and wait for run.mcap (idempotent)."""

@@ -345,7 +345,10 @@ def run(cfg: "Config", opts: RunOptions, *, bus: "can.BusABC | None" = None,
             monitor.stop()          # it publishes the rows it has not read yet, then ends
         text = opts.text if opts.text is not None else (
             record is not None and record.n * period <= float(cfg["run"]["record"]["text_max_s"]))
-        can_fh = _hold_spool(hw) if mcap_mode == "close" and record is not None else None
+        if mcap_mode == "close" and record is not None and mcap_proc is None and \
+                record.n * period <= float(cfg["run"]["record"]["text_max_s"]):
+            # no deadline any more: run.mcap is written while the run shuts down and closes
+            mcap_proc = _start_mcap(cfg, opts, hw, record, period, sync0)
         try:
             if hw.state.value in ("active", "fault"):
                 problems += hw.deactivate(quick_stop=stop.fault)
@@ -364,9 +367,7 @@ def run(cfg: "Config", opts: RunOptions, *, bus: "can.BusABC | None" = None,
                     summary["timing"].update(_parts(loop, acc0, acc1))
                 summary["exit_code"] = _exit_code(stop, refusal)
                 record.close(summary, text=bool(text), on_rows_final=lambda: _finish_mcap(
-                    mcap_proc, cfg, opts, hw, record, period, mcap_mode, sync0, can_fh))
-                if can_fh is not None:
-                    can_fh.close()
+                    mcap_proc, mcap_mode))
                 if opts.plots:
                     _plots(out_dir, period, f"{opts.trajectory} / {opts.controller}")
                 summary["close_s"] = time.perf_counter() - t_end
@@ -717,8 +718,9 @@ def _mcap_mode(cfg: "Config", opts: RunOptions) -> str:
     """When run.mcap is written (``run.record.mcap``, docs/monitor.md): ``during`` the run by a
     process that follows run.bin and the CAN spool, ``close`` (from them once final), ``off``
     (``stewart-hil export`` writes it). ``auto``: during a lockstep run (no deadline to share the
-    CPU with), at close in real time (measured: the writer needs about a third of a core at
-    1.57 ms on a 2-core machine). ``opts.mcap`` False: off (campaigns)."""
+    CPU with), at close in real time: from the loop's end, while the drives are disabled and the
+    record and the CAN log close (docs/monitor.md: measured). ``opts.mcap`` False: off
+    (campaigns)."""
     if opts.mcap is False:
         return "off"
     mode = str(cfg["run"]["record"]["mcap"])
@@ -728,9 +730,9 @@ def _mcap_mode(cfg: "Config", opts: RunOptions) -> str:
 
 
 def _start_mcap(cfg: "Config", opts: RunOptions, hw: Any, record: RunRecord,
-                period: float, sync0: int, can_fh: Any = None) -> Any:
+                period: float, sync0: int) -> Any:
     """run.mcap's writer process (stewart_hil.monitor.mcap): it follows run.bin and the CAN
-    spool (started before the loop) or reads them once final (started at close)."""
+    spool from their start (started before the loop, or when the loop has ended)."""
     from stewart_hil.monitor.mcap import McapProcess
 
     rec = hw.recorder
@@ -739,8 +741,7 @@ def _start_mcap(cfg: "Config", opts: RunOptions, hw: Any, record: RunRecord,
                        float(cfg["run"]["monitor"]["rate_hz"]),
                        {"trajectory": str(opts.trajectory), "controller": opts.controller,
                         "period_s": repr(period), "lockstep": str(bool(opts.lockstep)),
-                        "dry_run": str(bool(opts.dry_run))},
-                       can_fd=can_fh.fileno() if can_fh is not None else None)
+                        "dry_run": str(bool(opts.dry_run))})
 
 
 def _start_monitor(cfg: "Config", opts: RunOptions, hw: Any, record: RunRecord,
@@ -767,28 +768,12 @@ def _start_monitor(cfg: "Config", opts: RunOptions, hw: Any, record: RunRecord,
     return monitor
 
 
-def _hold_spool(hw: Any) -> Any:
-    """The CAN spool opened for reading before the CAN log is closed (which removes the spool
-    once it is converted to its text form): run.mcap written at close reads the frames here."""
-    rec = hw.recorder
-    try:
-        return open(rec.spool_path, "rb") if rec is not None else None
-    except OSError:
-        return None
-
-
-def _finish_mcap(proc: Any, cfg: "Config", opts: RunOptions, hw: Any, record: RunRecord,
-                 period: float, mode: str, sync0: int, can_fh: Any = None) -> dict[str, Any]:
-    """run.bin and the CAN spool are final: let run.mcap's writer finish, or (``close``) write it
-    now for a run no longer than ``run.record.text_max_s`` (run.json ``record``)."""
-    if proc is None and mode == "close":
-        if record.n * period > float(cfg["run"]["record"]["text_max_s"]):
-            return {"mcap": None, "mcap_mode": mode,
-                    "mcap_note": "run longer than run.record.text_max_s: stewart-hil export DIR "
-                                 "writes run.mcap"}
-        proc = _start_mcap(cfg, opts, hw, record, period, sync0, can_fh)
+def _finish_mcap(proc: Any, mode: str) -> dict[str, Any]:
+    """run.bin and the CAN spool are final: let run.mcap's writer finish (run.json ``record``)."""
     if proc is None:
-        return {"mcap": None}
+        note = {"mcap_note": "run longer than run.record.text_max_s: stewart-hil export DIR "
+                             "writes run.mcap"} if mode == "close" else {}
+        return {"mcap": None, "mcap_mode": mode, **note}
     res = proc.finish()
     return {"mcap": "run.mcap" if res.get("file") else None, "mcap_mode": mode,
             "mcap_writer": res}
