@@ -514,3 +514,34 @@ def test_identify_friction_monitor(tmp_path):
     events = [m["message"] for _, m in res["messages"]["/events"]]
     assert any("identification started" in e for e in events), events
     assert res["listening"] == ["127.0.0.1"]
+
+
+def test_fault_events_live_and_in_mcap(tmp_path):
+    """An injected EMCY (node 2, code 0x2310) ends the run in a safe stop: the live view's /events
+    and run.mcap's /events carry the EMCY (from the CAN frames, the master's wording), the drive
+    fault, the safe stop phase and the stop's reason (the event ring: the one thing the rows do
+    not hold)."""
+    port = free_tcp_port()
+    out = tmp_path / "fault"
+    proc = subprocess.Popen([str(EXE), "sim", "--no-live", "--out", str(out), "--cycles", "3000",
+                             "--faults", "emcy:node=2,at=900,code=0x2310", "--monitor",
+                             str(port)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True)
+    try:
+        res = asyncio.run(_client(port, 120.0, proc, done=lambda r: any(
+            "SAFE STOP" in m["message"] for _, m in r["messages"].get("/events", []))))
+        log, _ = proc.communicate(timeout=240)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 1, log
+    live = [m for _, m in res["messages"].get("/events", [])]
+    got = _read_mcap(out / "run.mcap")
+    stored = [json.loads(d) for _, d, _, _ in got["/events"]]
+    for events in (live, stored):
+        text = [e["message"] for e in events]
+        assert any("node 2: EMCY 0x2310" in t and e["level"] == 4
+                   for t, e in zip(text, events)), text
+        assert any("SAFE STOP" in t and e["level"] == 4 for t, e in zip(text, events)), text
+        assert any("-> safe_stop" in t for t in text), text

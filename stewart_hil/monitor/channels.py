@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import json
 import math
+import struct
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Sequence
@@ -45,6 +46,21 @@ LOG_INFO, LOG_WARNING, LOG_ERROR = 2, 3, 4
 # runtime); tests/test_monitor.py checks they agree
 FLAG_STALE, FLAG_BAD_FRAME, FLAG_TX_ERROR, FLAG_EVENT, FLAG_SAFE_STOP = 1, 2, 4, 8, 16
 STATUS_FAULT = 4   # control.laws.STATUS_FAULT
+
+
+#: one record of the monitor's event ring (the run's stop reasons): cycle, foxglove.Log level,
+#: the text (UTF-8, NUL-padded)
+EVENT = struct.Struct("<qB7x240s")
+
+
+def pack_event(cycle: int, level: int, text: str) -> bytes:
+    raw = text.encode("utf-8", "replace")[:240]
+    return EVENT.pack(int(cycle), int(level), raw)
+
+
+def unpack_event(rec: bytes) -> tuple[int, int, str]:
+    cycle, level, raw = EVENT.unpack(rec)
+    return cycle, level, raw.rstrip(b"\0").decode("utf-8", "replace")
 
 
 # ------------------------------------------------------------------------------------------------

@@ -57,9 +57,11 @@ class Monitor:
     def __init__(self, addr: MonitorAddress | None, fd: int | None, columns: list[str],
                  settings: Any, *, can_fd: int | None = None, rate_hz: float = 50.0,
                  queue: int = 64, client_backlog: int = 1024, title: str = "stewart-hil",
-                 option: str = "--monitor", kind: str = "run", t0_ns: int | None = None) -> None:
+                 option: str = "--monitor", kind: str = "run", t0_ns: int | None = None,
+                 event_fd: int | None = None) -> None:
         self.addr = addr
         self.fd = fd
+        self.event_fd = event_fd
         self.columns = list(columns)
         self.settings = settings
         self.can_fd = can_fd
@@ -73,9 +75,10 @@ class Monitor:
     def start(self) -> "Monitor":
         if self.addr is None or self.fd is None:
             return self
-        fds = [self.fd] + ([self.can_fd] if self.can_fd is not None else [])
+        fds = [f for f in (self.fd, self.can_fd, self.event_fd) if f is not None]
         spec = dict(self.args, host=self.addr.host, port=self.addr.port, fd=self.fd,
-                    can_fd=self.can_fd, columns=self.columns, settings=self.settings.to_json())
+                    can_fd=self.can_fd, event_fd=self.event_fd, columns=self.columns,
+                    settings=self.settings.to_json())
         try:
             self.proc = subprocess.Popen(
                 [sys.executable, "-m", "stewart_hil.monitor.live", json.dumps(spec)],
@@ -185,11 +188,14 @@ def main(spec_json: str) -> int:
         return 2
     import numpy as np
 
-    from stewart_hil.monitor.channels import LOG, SCENE, STATS
+    from stewart_hil.monitor.channels import EVENT, LOG, SCENE, STATS, unpack_event
     from stewart_hil.monitor.mcap import SPOOL
 
     cols = spec["columns"]
     nc = len(cols)
+    # the CAN spool's record (stewart_hil.monitor.mcap.SPOOL) as a numpy record
+    FRAME_DTYPE = np.dtype([("ts", "<f8"), ("id", "<u4"), ("dlc", "u1"), ("flags", "u1"),
+                            ("data", "V8")])
     if spec.get("kind") == "identify":
         from stewart_hil.monitor.identify import IDENTIFY_CHANNELS as channels
         from stewart_hil.monitor.identify import IdentifyMessages, IdentifySettings
@@ -215,6 +221,8 @@ def main(spec_json: str) -> int:
         message_encoding="json", context=ctx) for c in channels}
     rows = _Ring(int(spec["fd"]))
     frames = _Ring(int(spec["can_fd"])) if spec.get("can_fd") is not None else None
+    stops = _Ring(int(spec["event_fd"])) if spec.get("event_fd") is not None else None
+    period = float(getattr(getattr(msgs, "s", None), "period_s", 0.0) or 0.0)
     print(f"READY {server.port}", flush=True)
 
     rate = float(spec["rate_hz"])
@@ -263,14 +271,25 @@ def main(spec_json: str) -> int:
             fdata, fn = frames.take()
             stats["frames_read"] += fn
             stats["frames_missed"] = frames.missed
-            for ts, cid, dlc, flags, payload in SPOOL.iter_unpack(fdata):
-                if cid == 0x080 and dlc == 0:
+            if fn:
+                # only the frames that can be events (EMCY, heartbeat ranges) are decoded
+                ids = np.frombuffer(fdata, dtype=FRAME_DTYPE)["id"]
+                first_sync = np.flatnonzero(ids == 0x080)
+                keep = np.flatnonzero(((ids > 0x080) & (ids <= 0x0FF)) | ((ids > 0x700) &
+                                                                         (ids <= 0x77F)))
+                for k in keep.tolist():
+                    ts, cid, dlc, flags, payload = SPOOL.unpack_from(fdata, k * SPOOL.size)
+                    early = not started and (first_sync.size == 0 or k < first_sync[0])
+                    ev = msgs.can_event(cid, dlc, payload, started=not early)
+                    if ev is not None:
+                        log(last_ns or time.time_ns(), *ev)
+                if first_sync.size:
                     started = True
-                    continue
-                ev = msgs.can_event(cid, dlc, payload, started=started)
-                if ev is not None:
-                    ns = last_ns or time.time_ns()
-                    log(ns, *ev)
+        if stops is not None:
+            edata, _ = stops.take()
+            for k in range(0, len(edata), EVENT.size):
+                cycle, level, text = unpack_event(edata[k:k + EVENT.size])
+                log(t0_ns + int(round(cycle * period * 1e9)), level, f"cycle {cycle}: {text}")
         while queue:
             ns, r = queue.popleft()
             for topic, payload in msgs.row(r, ns):

@@ -177,6 +177,11 @@ class McapBuilder:
             self._add(LOG.topic, log_ns, m.log(log_ns, *ev))
         self.frames += 1
 
+    def add_event(self, cycle: int, level: int, text: str) -> None:
+        """An event the rows do not hold (the stop's reason), at its cycle's time."""
+        ns = self.t0 + int(round(cycle * self.period_ns))
+        self._add(LOG.topic, ns, self.m.log(ns, level, f"cycle {cycle}: {text}"))
+
     def finish(self) -> None:
         if self._early:
             early, self._early = self._early, []
@@ -239,6 +244,7 @@ def follow(spec: dict[str, Any], wake: Any = None) -> dict[str, Any]:
                         spec.get("metadata"))
         final = wake is None
         quiet_since = None
+        said: list[bytes] = []        # what the run tells us at the end: its stop's reasons
         while True:
             got = False
             buf = rows_t.read()
@@ -263,8 +269,17 @@ def follow(spec: dict[str, Any], wake: Any = None) -> dict[str, Any]:
                 time.sleep(poll)
                 continue
             ready, _, _ = select.select([wake], [], [], poll)
-            if ready and not os.read(wake.fileno(), 64):
-                final = True            # EOF: the files are final; drain them and finish
+            if ready:
+                chunk = os.read(wake.fileno(), 1 << 16)
+                said.append(chunk)
+                if not chunk:
+                    final = True        # EOF: the files are final; drain them and finish
+        for line in b"".join(said).decode(errors="replace").splitlines():
+            try:
+                cycle, level, text = json.loads(line)
+            except ValueError:
+                continue
+            b.add_event(int(cycle), int(level), str(text))
         b.finish()
     rows_fh.close()
     if can_fh is not None:
@@ -304,14 +319,17 @@ class McapProcess:
             if fh is not None:
                 fh.close()
 
-    def finish(self, timeout: float = FINISH_TIMEOUT_S) -> dict[str, Any]:
-        """Tell the writer the files are final and wait for run.mcap (idempotent)."""
+    def finish(self, events: Iterable[tuple[int, int, str]] = (),
+               timeout: float = FINISH_TIMEOUT_S) -> dict[str, Any]:
+        """Tell the writer the files are final (with ``events``: (cycle, level, text) the rows do
+        not hold) and wait for run.mcap (idempotent)."""
         p, self.proc = self.proc, None
         if p is None:
             return self.result
         t0 = time.perf_counter()
+        said = "".join(json.dumps(list(e)) + "\n" for e in events).encode()
         try:
-            out, _ = p.communicate(timeout=timeout)     # closes its stdin: the files are final
+            out, _ = p.communicate(said, timeout=timeout)   # then EOF: the files are final
             line = out.decode(errors="replace").strip().splitlines()[-1:] if out else []
             self.result = json.loads(line[0]) if line else {"file": None}
             if p.returncode != 0:

@@ -180,17 +180,28 @@ class _StopRequest:
         self.reason: str | None = None
         self.fault: bool = False
         self.safe: SafeStop | None = None
+        #: ``listener(cycle or None, fault, text)`` on every new reason (the monitor's events)
+        self.listener: Callable[[int | None, bool, str], None] | None = None
 
     def request(self, reason: str, fault: bool = False) -> None:
         if self.reason is None or (fault and not self.fault):
             self.reason = reason
             self.fault = fault or self.fault
+            self._tell(None, self.fault, f"stop requested: {reason}")
 
     def safe_stop(self, s: SafeStop) -> None:
         if self.safe is None:
             self.safe = s
             self.reason = f"safe stop: {s.message}"
             self.fault = True
+            self._tell(s.cycle, True, s.line())
+
+    def _tell(self, cycle: int | None, fault: bool, text: str) -> None:
+        if self.listener is not None:
+            try:
+                self.listener(cycle, fault, text)
+            except Exception:  # noqa: BLE001 - a view must never break a stop
+                pass
 
 
 def _default_out_dir(cfg: "Config", opts: RunOptions) -> Path:
@@ -247,6 +258,13 @@ def run(cfg: "Config", opts: RunOptions, *, bus: "can.BusABC | None" = None,
     loop: CycleLoop | None = None
     record: RunRecord | None = None
     mcap_proc: Any = None
+    stop_events: list[tuple[int, int, str]] = []
+    event_ring: Any = None
+    if opts.monitor is not None:
+        from stewart_hil.monitor.channels import EVENT
+        from stewart_hil.spool import Ring
+
+        event_ring = Ring(EVENT.size, 256, name="events")
     mcap_mode = "off"
     sync0 = 0
     monitor: Any = None
@@ -297,11 +315,15 @@ def run(cfg: "Config", opts: RunOptions, *, bus: "can.BusABC | None" = None,
         if stop.reason is not None:          # a signal during the start-up: nothing moved
             raise KeyboardInterrupt
         record = RunRecord(out_dir, record_columns(), stats.update)
+        # the stop's reasons, for the monitor (a small ring it maps) and run.mcap (at finish):
+        # the one thing a view needs that the rows do not hold; cold path, never per cycle
+        stop.listener = _stop_listener(stop_events, lambda: loop.cycle if loop is not None
+                                       else 0, event_ring)
         mcap_mode = _mcap_mode(cfg, opts)
         sync0 = int(hw.cycle)
         if mcap_mode == "during":
             mcap_proc = _start_mcap(cfg, opts, hw, record, period, sync0)
-        monitor = _start_monitor(cfg, opts, hw, record, echo)   # ConfigError: refused
+        monitor = _start_monitor(cfg, opts, hw, record, echo, event_ring)   # ConfigError
         rt_report = apply_realtime(cfg["run"]["realtime"], enable=not opts.lockstep)
         for line in rt_report.lines():
             echo(f"realtime         {line}")
@@ -367,10 +389,12 @@ def run(cfg: "Config", opts: RunOptions, *, bus: "can.BusABC | None" = None,
                     summary["timing"].update(_parts(loop, acc0, acc1))
                 summary["exit_code"] = _exit_code(stop, refusal)
                 record.close(summary, text=bool(text), on_rows_final=lambda: _finish_mcap(
-                    mcap_proc, mcap_mode))
+                    mcap_proc, mcap_mode, stop_events))
                 if opts.plots:
                     _plots(out_dir, period, f"{opts.trajectory} / {opts.controller}")
                 summary["close_s"] = time.perf_counter() - t_end
+    if event_ring is not None:
+        event_ring.close()
     if pending is not None:
         raise pending
     if refusal is not None:
@@ -744,8 +768,23 @@ def _start_mcap(cfg: "Config", opts: RunOptions, hw: Any, record: RunRecord,
                         "dry_run": str(bool(opts.dry_run))})
 
 
+def _stop_listener(events: list[tuple[int, int, str]], cycle: Callable[[], int],
+                   ring: Any) -> Callable[[int | None, bool, str], None]:
+    """Keeps the stop's reasons (cycle, foxglove.Log level, text) and puts each into the
+    monitor's event ring (stewart_hil.monitor.channels.EVENT)."""
+    def listen(at: int | None, fault: bool, text: str) -> None:
+        c = cycle() if at is None else int(at)
+        level = 4 if fault else 2
+        events.append((c, level, text))
+        if ring is not None:
+            from stewart_hil.monitor.channels import pack_event
+
+            ring.put(pack_event(c, level, text))
+    return listen
+
+
 def _start_monitor(cfg: "Config", opts: RunOptions, hw: Any, record: RunRecord,
-                   echo: Callable[[str], None]) -> Any:
+                   echo: Callable[[str], None], event_ring: Any = None) -> Any:
     """The live view in Foxglove (``opts.monitor``): another process that reads the rows' and
     the CAN log's rings. Its server listens before the drives are enabled, or the run is refused
     (ConfigError, one line naming ``--monitor``)."""
@@ -759,6 +798,7 @@ def _start_monitor(cfg: "Config", opts: RunOptions, hw: Any, record: RunRecord,
 
     monitor = Monitor(opts.monitor, record.spool.fd, record.columns, _monitor_settings(cfg, opts),
                       can_fd=rec.ring_fd if rec is not None else None, t0_ns=t0_ns_of(record.dir),
+                      event_fd=event_ring.fd if event_ring is not None else None,
                       rate_hz=float(mon["rate_hz"]), queue=int(mon["queue"]),
                       client_backlog=int(mon["client_backlog"]),
                       title=f"stewart-hil {Path(str(opts.trajectory)).stem} / {opts.controller}")
@@ -768,13 +808,15 @@ def _start_monitor(cfg: "Config", opts: RunOptions, hw: Any, record: RunRecord,
     return monitor
 
 
-def _finish_mcap(proc: Any, mode: str) -> dict[str, Any]:
-    """run.bin and the CAN spool are final: let run.mcap's writer finish (run.json ``record``)."""
+def _finish_mcap(proc: Any, mode: str, events: list[tuple[int, int, str]] | None = None
+                 ) -> dict[str, Any]:
+    """run.bin and the CAN spool are final: let run.mcap's writer finish, with the stop's
+    reasons as events (run.json ``record``)."""
     if proc is None:
         note = {"mcap_note": "run longer than run.record.text_max_s: stewart-hil export DIR "
                              "writes run.mcap"} if mode == "close" else {}
         return {"mcap": None, "mcap_mode": mode, **note}
-    res = proc.finish()
+    res = proc.finish(events or [])
     return {"mcap": "run.mcap" if res.get("file") else None, "mcap_mode": mode,
             "mcap_writer": res}
 
