@@ -249,17 +249,6 @@ def stamp(ns: int) -> dict[str, int]:
     return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
 
 
-def _f(v: float) -> float | None:
-    return v if v == v and v not in (math.inf, -math.inf) else None
-
-
-def _list(a: np.ndarray) -> list[float | None]:
-    out = a.tolist()
-    if not np.isfinite(a).all():
-        out = [v if v == v and abs(v) != math.inf else None for v in out]
-    return out
-
-
 def quat_xyz(roll: float, pitch: float, yaw: float) -> dict[str, float]:
     """The unit quaternion of R = Rx(roll) Ry(pitch) Rz(yaw) (docs/model.md), x y z w."""
     cr, sr = math.cos(roll / 2), math.sin(roll / 2)
@@ -270,16 +259,6 @@ def quat_xyz(roll: float, pitch: float, yaw: float) -> dict[str, float]:
     # (qx qy) * qz
     return {"x": x1 * cy + y1 * sy, "y": y1 * cy - x1 * sy, "z": z1 * cy + w1 * sy,
             "w": w1 * cy - z1 * sy}
-
-
-def quat_z_to(n: np.ndarray) -> dict[str, float]:
-    """The shortest rotation taking the z axis onto the unit vector ``n``."""
-    x, y, z = float(-n[1]), float(n[0]), 0.0
-    w = 1.0 + float(n[2])
-    s = math.sqrt(x * x + y * y + w * w)
-    if s < 1e-12:
-        return {"x": 1.0, "y": 0.0, "z": 0.0, "w": 0.0}
-    return {"x": x / s, "y": y / s, "z": z / s, "w": w / s}
 
 
 def rotation_xyz(roll: float, pitch: float, yaw: float) -> np.ndarray:
@@ -424,11 +403,6 @@ class Messages:
         self._last_edges: np.ndarray | None = None
 
     # -- per-row channels ------------------------------------------------------------------------
-
-    def head(self, r: np.ndarray) -> dict[str, Any]:
-        return {"cycle": int(r[self.i_cycle]), "t": float(r[self.i_t]),
-                "phase": PHASE_NAMES.get(int(r[self.i_phase]) if r[self.i_phase] == r[
-                    self.i_phase] else -1, "-")}
 
     def bounds(self, load_n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The Coulomb set for the recorded load estimates (control.friction.coulomb_bounds)."""
@@ -625,7 +599,7 @@ class Messages:
                                    f"input or result): zero force"))
         return out
 
-    # -- CAN frames ----------------------------------------------------------------------------------
+    # -- CAN frames --------------------------------------------------------------------------
 
     def can_frame(self, ts: float, cid: int, dlc: int, flags: int, data: bytes) -> bytes:
         kind, node = _KIND_OF.get(cid) or can_kind(cid)
@@ -658,7 +632,7 @@ _KINDS = ((0x080, 0x080, "SYNC"), (0x081, 0x0FF, "EMCY"), (0x180, 0x1FF, "TPDO1"
           (0x700, 0x77F, "HEARTBEAT"))
 
 
-def can_kind(cid: int) -> tuple[str, int]:  # noqa: D401
+def can_kind(cid: int) -> tuple[str, int]:
     """The CiA 301 function of an 11-bit id and its node (0 for broadcasts)."""
     if cid == 0:
         return "NMT", 0

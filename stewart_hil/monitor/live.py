@@ -36,7 +36,6 @@ import select
 import subprocess
 import sys
 import time
-from pathlib import Path
 from typing import Any
 
 from stewart_hil.errors import ConfigError

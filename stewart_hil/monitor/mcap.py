@@ -1,4 +1,4 @@
-"""``run.mcap``: the run's channels and its CAN frames in one file that Foxglove and PlotJuggler open.
+"""``run.mcap``: the run's channels and its CAN frames, in one file Foxglove and PlotJuggler open.
 
 Written with the ``mcap`` library (zstd chunks, indexed, with a summary), JSON messages from
 :mod:`stewart_hil.monitor.channels`. Two ways, one code path (:class:`McapBuilder`):
