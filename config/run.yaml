@@ -22,10 +22,11 @@ run:
   record:
     text_max_s: 120.0
     # run.mcap (the run's channels and CAN frames for Foxglove and PlotJuggler) by another
-    # process: `during` the run (it follows run.bin and the CAN spool), at `close` (runs no
-    # longer than text_max_s; longer: `stewart-hil export RUN_DIR`), or `off` (export only).
-    # auto: during a lockstep run, at close in real time (the writer needs about a third of a
-    # core at 1.57 ms on a 2-core machine: docs/monitor.md, "Where run.mcap is written").
+    # process: at `close` (from the loop's end, while the run shuts down; runs no longer than
+    # text_max_s, longer: `stewart-hil export RUN_DIR`), `during` the run (it follows run.bin and
+    # the CAN spool), or `never` (export only). auto: close (on a 2-core machine the writer during
+    # the run takes a fifth of a core from a real-time run and slows a lockstep loop by half:
+    # docs/monitor.md, "Where run.mcap is written").
     mcap: auto
   # The live view in Foxglove (`--monitor [HOST:]PORT`) and run.mcap's 3-D frames. docs/monitor.md.
   monitor:

@@ -256,12 +256,13 @@ async def _client(port: int, seconds: float, proc: subprocess.Popen, done=None) 
 @pytest.fixture(scope="module")
 def monitored_sim(tmp_path_factory):
     """A lockstep sim (4,000 cycles: 6.3 s of run time) with --monitor on a free port, a client
-    connected while it runs; the run directory and what the client received."""
+    connected while it runs, run.mcap written during the run; the run directory and what the
+    client received."""
     out = tmp_path_factory.mktemp("monitor") / "run"
     port = free_tcp_port()
     proc = subprocess.Popen([str(EXE), "sim", "--no-live", "--out", str(out), "--cycles", "4000",
-                             "--monitor", str(port)], stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True)
+                             "--monitor", str(port), "--set", "run.record.mcap=during"],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         res = asyncio.run(_client(port, 120.0, proc))
         other = _other_address()
@@ -347,7 +348,7 @@ def test_run_mcap_matches_run_csv(monitored_sim):
 
     d = monitored_sim["dir"]
     run = json.loads((d / "run.json").read_text())
-    assert run["record"]["mcap"] == "run.mcap", run["record"]
+    assert run["record"]["mcap"] == "run.mcap" and run["record"]["mcap_mode"] == "during"
     got = _read_mcap(d / "run.mcap")
     assert set(got) == {c.topic for c in MCAP_CHANNELS}
     for topic, msgs in got.items():
@@ -455,8 +456,9 @@ def test_layout_file_is_generated_and_names_real_fields(tmp_path):
 
 
 def test_mcap_at_close_in_real_time(tmp_path):
-    """run.record.mcap auto: a real-time run writes run.mcap at close (from run.bin and the CAN
-    spool, which the CAN log's conversion removes: the run holds it open), every row."""
+    """run.record.mcap auto (close): a real-time run writes run.mcap from the loop's end (from
+    run.bin and the CAN spool, which the CAN log's conversion removes: the writer gets the spool's
+    descriptor from the run), every row and every frame."""
     from stewart_hil.config import load_config
     from stewart_hil.runtime.loop import RunOptions
     from stewart_hil.runtime.sim import simulate
@@ -536,6 +538,7 @@ def test_fault_events_live_and_in_mcap(tmp_path):
             proc.kill()
             proc.wait()
     assert proc.returncode == 1, log
+    assert json.loads((out / "run.json").read_text())["record"]["mcap_mode"] == "close"
     live = [m for _, m in res["messages"].get("/events", [])]
     got = _read_mcap(out / "run.mcap")
     stored = [json.loads(d) for _, d, _, _ in got["/events"]]

@@ -110,7 +110,7 @@ RULES: dict[str, Rule] = {
     "run.realtime.cpu_affinity": Rule(any_length=True),
     "run.realtime.cpu_affinity.*": Rule(ge=0, le=4096),
     "run.record.text_max_s": Rule(ge=0.0, le=1e7),
-    "run.record.mcap": Rule(choices=("auto", "during", "close", "off")),
+    "run.record.mcap": Rule(choices=("auto", "during", "close", "never")),
     "run.monitor.rate_hz": Rule(gt=0.0, le=1000.0),
     "run.monitor.queue": Rule(ge=1, le=10**6),
     "run.monitor.client_backlog": Rule(ge=1, le=10**7),

@@ -8,8 +8,8 @@ own, so that the control thread never encodes or publishes anything:
   the CAN log's ring) read-only, as the ``--live`` view does, and serves the channels with the
   Foxglove SDK's WebSocket server (``foxglove-sdk``, the ``[monitor]`` extra), decimated to
   ``run.monitor.rate_hz``;
-- :mod:`.mcap`: every run writes ``run.mcap`` (the ``mcap`` library) from another child process
-  that follows ``run.bin`` and the CAN spool as the writer processes append them: every row,
+- :mod:`.mcap`: ``run.mcap`` (the ``mcap`` library), written by another child process from
+  ``run.bin`` and the CAN spool (from the loop's end by default, ``run.record.mcap``): every row,
   every frame, nothing dropped; ``stewart-hil export DIR`` writes it after the run.
 
 docs/monitor.md describes the channels, what is decimated or dropped and how it is counted.

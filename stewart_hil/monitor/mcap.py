@@ -1,17 +1,16 @@
 """``run.mcap``: the run's channels and its CAN frames, in one file Foxglove and PlotJuggler open.
 
 Written with the ``mcap`` library (zstd chunks, indexed, with a summary), JSON messages from
-:mod:`stewart_hil.monitor.channels`. Two ways, one code path (:class:`McapBuilder`):
-
-- **during the run** (every run unless ``RunOptions.mcap`` / ``run.record.mcap`` says no): a
-  child process (``python -m stewart_hil.monitor.mcap SPEC``, :class:`McapProcess`) follows
-  ``run.bin`` and the CAN spool as the spool writer processes append them, so the control process
-  only starts it and, at close, tells it that the files are final and waits for it to finish
-  (it is normally a few rows behind). It reads files, not the rings: it can never miss a row or a
-  frame and never holds up the producer. A run that is killed leaves ``run.mcap.part``
-  (readable up to its last chunk); ``stewart-hil export DIR`` writes ``run.mcap`` again;
-- **after the run**: :func:`write_mcap` (``stewart-hil export``) from ``run.bin`` and the CAN
-  spool, or the CAN log in its text form when the spool was converted.
+:mod:`stewart_hil.monitor.channels`. One code path (:class:`McapBuilder`, :func:`follow`), in a
+child process (``python -m stewart_hil.monitor.mcap SPEC``, :class:`McapProcess`) that follows
+``run.bin`` and the CAN spool as the spool writer processes append them; the run starts it when
+its loop ends (``run.record.mcap`` auto/close: the run shuts down meanwhile; runs no longer than
+``run.record.text_max_s``) or before the loop (``during``), hands it the spool's descriptor (the
+CAN log's close removes the spool once converted), and once both files are final tells it so, with
+the stop's reasons as events, and waits. It reads files, not the rings: it can never miss a row
+or a frame and never holds up the producer. A killed run leaves ``run.mcap.part`` (readable up
+to its last chunk). :func:`write_mcap` (``stewart-hil export``) does the same after the run, from
+the CAN spool or the CAN log's text form. Why at close by default: docs/monitor.md (measured).
 
 What is in it (docs/monitor.md): every row channel (``/pose``, ``/tracking_error``, ``/legs``,
 ``/friction``, ``/drives``, ``/timing``) for every row; ``/tf`` (the 3-D frames) at

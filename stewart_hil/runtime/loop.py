@@ -137,7 +137,8 @@ class RunOptions:
     live: bool = False
     #: serve the live view in Foxglove here (``--monitor``: stewart_hil.monitor.live)
     monitor: Any = None
-    #: run.mcap during the run (stewart_hil.monitor.mcap): None: ``run.record.mcap``
+    #: run.mcap (stewart_hil.monitor.mcap): None: as ``run.record.mcap`` says; False: not
+    #: written (campaigns, as ``text=False``; ``stewart-hil export`` writes it)
     mcap: bool | None = None
     max_cycles: int | None = None      # stop (smoothly) after this many cycles: tests, benches
     hold_s: float = 0.1                # hold after the stop ramp before disabling
@@ -265,7 +266,7 @@ def run(cfg: "Config", opts: RunOptions, *, bus: "can.BusABC | None" = None,
         from stewart_hil.spool import Ring
 
         event_ring = Ring(EVENT.size, 256, name="events")
-    mcap_mode = "off"
+    mcap_mode = "never"
     sync0 = 0
     monitor: Any = None
     stats = RunStats(cfg)
@@ -393,8 +394,8 @@ def run(cfg: "Config", opts: RunOptions, *, bus: "can.BusABC | None" = None,
                 if opts.plots:
                     _plots(out_dir, period, f"{opts.trajectory} / {opts.controller}")
                 summary["close_s"] = time.perf_counter() - t_end
-    if event_ring is not None:
-        event_ring.close()
+        if event_ring is not None:
+            event_ring.close()
     if pending is not None:
         raise pending
     if refusal is not None:
@@ -740,17 +741,15 @@ def _monitor_settings(cfg: "Config", opts: RunOptions) -> Any:
 
 def _mcap_mode(cfg: "Config", opts: RunOptions) -> str:
     """When run.mcap is written (``run.record.mcap``, docs/monitor.md): ``during`` the run by a
-    process that follows run.bin and the CAN spool, ``close`` (from them once final), ``off``
-    (``stewart-hil export`` writes it). ``auto``: during a lockstep run (no deadline to share the
-    CPU with), at close in real time: from the loop's end, while the drives are disabled and the
-    record and the CAN log close (docs/monitor.md: measured). ``opts.mcap`` False: off
-    (campaigns)."""
+    process that follows run.bin and the CAN spool, at ``close`` (the same process, started when
+    the loop ends, for runs no longer than ``run.record.text_max_s``), ``never`` (``stewart-hil
+    export`` writes it). ``auto`` is ``close``: measured on a 2-core machine, the writer during
+    the run costs a real-time run a fifth to a quarter of a core and slows a lockstep run's loop
+    by half, for about the same total time. ``opts.mcap`` False: never (campaigns)."""
     if opts.mcap is False:
-        return "off"
+        return "never"
     mode = str(cfg["run"]["record"]["mcap"])
-    if mode == "auto":
-        return "during" if opts.lockstep else "close"
-    return mode
+    return "close" if mode == "auto" else mode
 
 
 def _start_mcap(cfg: "Config", opts: RunOptions, hw: Any, record: RunRecord,
@@ -792,10 +791,10 @@ def _start_monitor(cfg: "Config", opts: RunOptions, hw: Any, record: RunRecord,
         return None
     from stewart_hil.monitor.live import Monitor
 
-    mon = cfg["run"]["monitor"]
-    rec = hw.recorder
     from stewart_hil.monitor.mcap import t0_ns_of
 
+    mon = cfg["run"]["monitor"]
+    rec = hw.recorder
     monitor = Monitor(opts.monitor, record.spool.fd, record.columns, _monitor_settings(cfg, opts),
                       can_fd=rec.ring_fd if rec is not None else None, t0_ns=t0_ns_of(record.dir),
                       event_fd=event_ring.fd if event_ring is not None else None,
