@@ -142,7 +142,7 @@ def long_run(work: Path, seconds: float, tag: str) -> dict[str, Any]:
 
     opts = RunOptions(trajectory=str(traj), controller="RJTSC", lockstep=True,
                       out_dir=work / f"long-{tag}", plots=True, live=False,
-                      handle_signals=False, text=False, fault_hook=sample)
+                      handle_signals=False, text=False, mcap=False, fault_hook=sample)
     res = simulate(cfg, opts, echo=lambda line: None)
     if res.exit_code != 0:
         raise SystemExit(f"long run ({tag}) ended with {res.exit_code}: "
