@@ -18,6 +18,7 @@ reads exactly as it reads a run's rows (:mod:`stewart_hil.monitor.live`). Channe
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import asdict, dataclass
 from typing import TYPE_CHECKING, Any, Sequence
 
@@ -33,7 +34,6 @@ from stewart_hil.monitor.channels import (
     TF,
     ChannelDef,
     SCHEMAS,
-    _fix,
     _obj,
     _state,
     stamp,
@@ -63,6 +63,11 @@ DRIVE = ChannelDef("/drive", "stewart_hil.IdentifyDrive", "the drive under test"
 IDENTIFY_CHANNELS = (CYLINDER, DRIVE, TF, SCENE, LOG, STATS)
 COLUMNS = ("t", "stroke", "phase", "v_cmd", "x", "v", "force", "torque_pm", "statusword",
            "weight")
+
+
+def _n(x: float) -> float | None:
+    """A JSON number: None for NaN and infinities (json would write NaN, which is not JSON)."""
+    return x if math.isfinite(x) else None
 
 
 @dataclass(frozen=True)
@@ -107,17 +112,17 @@ class IdentifyMessages:
         sw = v["statusword"]
         phase = PHASES.get(int(v["phase"]) if v["phase"] == v["phase"] else -1, "-")
         sample = {"t": v["t"], "stroke": int(v["stroke"]) if v["stroke"] == v["stroke"] else -1,
-                  "phase": phase, "weight_kg": v["weight"], "v_cmd_mps": v["v_cmd"],
-                  "x_m": v["x"], "v_mps": v["v"], "force_n": v["force"],
-                  "torque_permille": v["torque_pm"]}
+                  "phase": phase, "weight_kg": _n(v["weight"]), "v_cmd_mps": _n(v["v_cmd"]),
+                  "x_m": _n(v["x"]), "v_mps": _n(v["v"]), "force_n": _n(v["force"]),
+                  "torque_permille": _n(v["torque_pm"])}
         drive = {"t": v["t"], "node_id": self.s.node_id,
                  "statusword": int(sw) if sw == sw else None, "state": _state(sw)}
-        return [(CYLINDER.topic, _fix(self.dumps(sample)).encode()),
-                (DRIVE.topic, _fix(self.dumps(drive)).encode()),
+        return [(CYLINDER.topic, self.dumps(sample).encode()),
+                (DRIVE.topic, self.dumps(drive).encode()),
                 (TF.topic, self.transforms(v, ns))]
 
     def transforms(self, v: dict[str, Any], ns: int) -> bytes:
-        x = v["x"] if v["x"] == v["x"] else self.s.travel_min_m
+        x = v["x"] if math.isfinite(v["x"]) else self.s.travel_min_m
         ts = stamp(ns)
         ident = {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}
         return self.dumps({"transforms": [
