@@ -149,3 +149,49 @@ def test_single_pose_fast_path_equals_batch(model):
         np.testing.assert_allclose(coriolis_matrix(m, q, qd), coriolis_matrix(m, q[None], qd[None])[0],
                                    atol=1e-13)
         np.testing.assert_allclose(gravity_vector(m, q), gravity_vector(m, q[None])[0], atol=1e-12)
+
+
+def _smooth_path(model, n=600, seed=3):
+    """Leg lengths along a smooth motion with a 65 Hz ripple (the robust laws' limit cycle) and
+    encoder-like quantisation: what the run loop's tracker sees cycle after cycle."""
+    t = np.arange(n) * 0.00157
+    q = np.zeros((n, 6))
+    q[:, 3] = np.radians(7.0) * np.sin(2 * np.pi * 0.3 * t)
+    q[:, 0] = 0.01 * np.sin(2 * np.pi * 0.5 * t + 1.0) + 2e-5 * np.sin(2 * np.pi * 65.0 * t)
+    y = inverse_kinematics(model, q).lengths
+    return q, np.round(y / 4.8e-9) * 4.8e-9
+
+
+@pytest.mark.parametrize("native", [False, True])
+def test_fk_tracker_solves_every_cycle_to_its_tolerance(model, native):
+    from stewart_hil.model import ForwardKinematicsTracker
+
+    if native:
+        pytest.importorskip("stewart_hil.model._fkc", reason="the C extension is not built")
+    q, y = _smooth_path(model)
+    tr = ForwardKinematicsTracker(model, q[0], tol=1e-10, native=native)
+    assert tr.native is native
+    for k in range(1, len(y)):
+        fk = tr.solve(y[k])
+        assert fk.ok and fk.residual < 1e-10
+        assert np.max(np.abs(inverse_kinematics(model, fk.q).lengths - y[k])) < 1e-10
+        assert np.max(np.abs(fk.q - q[k])) < 1e-7           # the quantisation, not the solver
+    assert tr.jacobians < len(y) / 4                         # the chord steps reuse J
+    bad = tr.solve(np.full(6, np.nan))
+    assert not bad.ok and bad.code == FK_BAD_INPUT
+
+
+def test_the_compiled_tracker_is_the_numpy_one(model):
+    """The C steps (stewart_hil/model/_fkc.c) and the numpy form: the same iterations, the same
+    poses to rounding, the same Jacobian refreshes."""
+    pytest.importorskip("stewart_hil.model._fkc", reason="the C extension is not built")
+    from stewart_hil.model import ForwardKinematicsTracker
+
+    q, y = _smooth_path(model, seed=5)
+    a = ForwardKinematicsTracker(model, q[0], native=True)
+    b = ForwardKinematicsTracker(model, q[0], native=False)
+    for k in range(1, len(y)):
+        fa, fb = a.solve(y[k]), b.solve(y[k])
+        assert fa.iterations == fb.iterations
+        np.testing.assert_allclose(fa.q, fb.q, rtol=0, atol=1e-12)
+    assert a.jacobians == b.jacobians

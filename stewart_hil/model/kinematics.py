@@ -212,12 +212,26 @@ class ForwardKinematicsTracker:
     product a step, the Jacobian evaluated and inverted again only when a step does not shrink
     the residual by ``refresh_ratio`` (or none is known). When that does not converge within
     ``max_iter`` steps, the call is :func:`forward_kinematics` from the last solution (full
-    Newton, its failure codes); a failed call leaves the history as it was."""
+    Newton, its failure codes); a failed call leaves the history as it was.
+
+    The steps run compiled where the package's C extension was built
+    (``stewart_hil.model._fkc``, about 8x cheaper; ``native=False`` or ``STEWART_HIL_NATIVE=0``
+    keeps them in numpy); both forms are the same algorithm and agree to rounding
+    (tests/test_model.py)."""
 
     def __init__(self, model: Model, q0: F64, *, tol: float = 1e-10, max_iter: int = 8,
                  max_step: float = 0.2, workspace: float = 1.0,
-                 refresh_ratio: float = 1e-3) -> None:
+                 refresh_ratio: float = 1e-3, native: bool | None = None) -> None:
         self.model = model
+        self._chord = _native_chord() if native is not False else None
+        if native and self._chord is None:
+            raise ImportError("stewart_hil.model._fkc (the compiled forward kinematics) is not "
+                              "built in this install")
+        self._top = np.ascontiguousarray(model.top, dtype=float)
+        self._base = np.ascontiguousarray(model.base, dtype=float)
+        self._jbuf = np.zeros((6, 6))
+        self._have_j = False
+        self._out = np.zeros(6)
         self.tol = float(tol)
         self.max_iter = int(max_iter)
         self.max_step = float(max_step)
@@ -229,13 +243,35 @@ class ForwardKinematicsTracker:
         #: Jacobian evaluations so far (a measure of the tracker's cost)
         self.jacobians = 0
 
+    @property
+    def native(self) -> bool:
+        """Whether the compiled steps run."""
+        return self._chord is not None
+
+    def reset(self, q0: F64) -> None:
+        """Start again from the pose ``q0`` (no history, no kept Jacobian)."""
+        self.q1 = np.array(q0, dtype=float)
+        self.q0 = None
+        self._jinv = None
+        self._have_j = False
+
     def solve(self, lengths: F64) -> FKResult:
         """The pose of the measured ``lengths`` (m), as :func:`forward_kinematics`."""
-        lengths = np.asarray(lengths, dtype=float)
+        lengths = np.ascontiguousarray(lengths, dtype=float)
         if lengths.shape != (6,) or not math.isfinite(float(lengths.sum())):
             return FKResult(self.q1.copy(), False, FK_BAD_INPUT, 0, float("inf"))
         model, tol = self.model, self.tol
         q = self.q1 if self.q0 is None else 2.0 * self.q1 - self.q0
+        if self._chord is not None:
+            code, steps, res, nj, self._have_j = self._chord(
+                self._top, self._base, q, lengths, self._jbuf, self._have_j, tol,
+                self.max_iter, self.max_step, self.workspace, self.refresh_ratio, self._out)
+            self.jacobians += nj
+            if code == 0:
+                q = self._out.copy()
+                self.q0, self.q1 = self.q1, q
+                return FKResult(q, True, FK_OK, steps, res)
+            return self._fallback(lengths)
         prev = float("inf")
         for it in range(1, self.max_iter + 1):
             cur, legs, rt, _ = _ik_single(model, q)
@@ -262,12 +298,30 @@ class ForwardKinematicsTracker:
             if float(np.abs(q).max()) > self.workspace:
                 break
             prev = res
-        fk = forward_kinematics(model, lengths, self.q1, tol=tol, max_iter=self.max_iter,
-                                max_step=self.max_step, workspace=self.workspace)
+        return self._fallback(lengths)
+
+    def _fallback(self, lengths: F64) -> FKResult:
+        """Full Newton from the last solution (:func:`forward_kinematics`, its failure codes)."""
+        fk = forward_kinematics(self.model, lengths, self.q1, tol=self.tol,
+                                max_iter=self.max_iter, max_step=self.max_step,
+                                workspace=self.workspace)
         if fk.ok:
             self.q0, self.q1 = self.q1, fk.q
             self._jinv = None
+            self._have_j = False
         return fk
+
+
+def _native_chord():  # -> the compiled chord function, or None
+    import os
+
+    if os.environ.get("STEWART_HIL_NATIVE", "1") == "0":
+        return None
+    try:
+        from stewart_hil.model._fkc import chord
+    except ImportError:
+        return None
+    return chord
 
 
 # ---------------------------------------------------------------------------------------------
