@@ -479,7 +479,7 @@ class DriveInterface:
             raise ValueError(f"write() expects {self.n} leg forces, got shape {f.shape}")
         tq = self._cmd[cia402.OD_TARGET_TORQUE]
         ok = False
-        if not math.isfinite(float(f.sum())) and not np.isfinite(f).all():
+        if not math.isfinite(f.dot(f)) and not np.isfinite(f).all():
             bad = [int(i) + 1 for i in np.flatnonzero(~np.isfinite(f))]
             msg = f"non-finite force command on leg(s) {bad}: zero torque sent instead"
             self._events.append(BusEvent("command", 0, None, 0, self._cycle, msg))

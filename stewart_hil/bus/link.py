@@ -110,6 +110,7 @@ class CanLink:
         self._hb_stop = threading.Event()
         self._hb_period = 0.0              # 0: no heartbeat produced
         self._hb_inline = False            # the control thread sends it (take_heartbeat)
+        self._burst: "contextlib.AbstractContextManager[None] | None" = None
         self._hb_next = 0.0
         self._hb_cob = 0
         self._hb_data = b""
@@ -154,8 +155,11 @@ class CanLink:
     def burst(self) -> "contextlib.AbstractContextManager[None]":
         """A block of hot-path sends the bus may deliver together (an in-process bus: one
         handler call for a cycle's RPDOs); any other bus sends each at once."""
-        b = getattr(self.bus, "burst", None)
-        return b() if callable(b) else contextlib.nullcontext()
+        cm = self._burst
+        if cm is None:
+            b = getattr(self.bus, "burst", None)
+            cm = self._burst = b() if callable(b) else contextlib.nullcontext()
+        return cm
 
     def send_checked(self, can_id: int, data: bytes, remote: bool = False) -> None:
         """Send for the service paths (canopen, NMT): errors are raised as ``can.CanError``."""

@@ -62,7 +62,7 @@ def sign_band(v: F64, band: float, out: F64) -> F64:
     """sgn(v), or the smooth sat(v / band) when band > 0. Writes into ``out``."""
     if band > 0.0:
         np.multiply(v, 1.0 / band, out=out)
-        np.clip(out, -1.0, 1.0, out=out)
+        np.minimum(np.maximum(out, -1.0, out=out), 1.0, out=out)     # = np.clip, cheaper
     else:
         np.sign(v, out=out)
     return out
@@ -200,17 +200,19 @@ class FrictionEstimator:
             lo += law.coulomb_offset_n
             np.multiply(w2, law.slope_hi, out=hi)
             hi += law.coulomb_offset_n
-            np.clip(lo, self.fc_lo_max, self.fc_hi_max, out=lo)
-            np.clip(hi, self.fc_lo_max, self.fc_hi_max, out=hi)
+            # np.clip as maximum then minimum (the same values, a fifth of the call's cost)
+            np.minimum(np.maximum(lo, self.fc_lo_max, out=lo), self.fc_hi_max, out=lo)
+            np.minimum(np.maximum(hi, self.fc_lo_max, out=hi), self.fc_hi_max, out=hi)
             # branch 3, evaluated at the estimate before this step (explicit Euler)
-            np.clip(self.fc - w, lo, hi, out=w2)
+            np.minimum(np.maximum(self.fc - w, lo, out=w2), hi, out=w2)
             w2 -= self.fc - w
             w2 *= self._pull
             self.fc += w2
-        np.clip(self.fc, self.fc_lo_max, self.fc_hi_max, out=self.fc)
+        np.minimum(np.maximum(self.fc, self.fc_lo_max, out=self.fc), self.fc_hi_max,
+                   out=self.fc)
         # viscous (fixed bounds)
         np.multiply(vel, s_adapt, out=w)
         w *= -T
         w *= self.gamma2
         self.fv += w
-        np.clip(self.fv, self.fv_lo, self.fv_hi, out=self.fv)
+        np.minimum(np.maximum(self.fv, self.fv_lo, out=self.fv), self.fv_hi, out=self.fv)

@@ -76,6 +76,7 @@ class Controller:
         self.eps_eff = np.zeros(())
         self._a = np.zeros(n)
         self._b = np.zeros(n)
+        self._abs = np.zeros(n)
         self._zero = np.zeros(n)
 
     # -- lifecycle ----------------------------------------------------------------------------
@@ -129,7 +130,7 @@ class Controller:
             k = 0 if k < 0 else n - 1
             st |= STATUS_TABLE_CLAMPED
         y = np.asarray(y, dtype=float)
-        if y.shape != (6,) or not math.isfinite(float(y.sum())):
+        if y.shape != (6,) or not math.isfinite(y.dot(y)):
             self.status = st | STATUS_FAULT
             self.u[:] = 0.0
             return self._zero.copy()
@@ -144,13 +145,13 @@ class Controller:
         self._law(k, tab, vf)
         u = self.u
         np.add(self.u1, self.u2, out=u)
-        if not math.isfinite(float(u.sum())):
+        if not math.isfinite(u.dot(u)):
             self.status = st | STATUS_FAULT
             u[:] = 0.0
             return self._zero.copy()
         umax = self.u_max
-        if float(np.max(np.abs(u))) > umax:
-            np.clip(u, -umax, umax, out=u)
+        if float(np.abs(u, out=self._abs).max()) > umax:
+            np.minimum(np.maximum(u, -umax, out=u), umax, out=u)
             st |= STATUS_SATURATED
         self._after(k, tab, vf)
         self.status = st
@@ -406,7 +407,8 @@ class PIDJSC(Controller):
         np.multiply(e, self.T, out=a)
         a[self._sat * e < 0.0] = 0.0
         self.integral += a
-        np.clip(self.integral, -self.i_max, self.i_max, out=self.integral)
+        np.minimum(np.maximum(self.integral, -self.i_max, out=self.integral), self.i_max,
+                   out=self.integral)
         np.multiply(self.kp, e, out=self.u1)
         np.multiply(self.ki, self.integral, out=a)
         self.u1 += a

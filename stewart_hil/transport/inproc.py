@@ -34,10 +34,9 @@ It is not a CAN bus either: no arbitration, no bit timing, no error frames, unbo
 from __future__ import annotations
 
 import collections
-import contextlib
 import threading
 import time
-from typing import Any, Callable, Iterator
+from typing import Any, Callable
 
 from can import BusABC, CanInitializationError, CanOperationError, Message
 from can.typechecking import CanFilters
@@ -104,6 +103,7 @@ class InProcessBus(BusABC):
         self._handler: Handler | None = None
         self._peers: tuple[InProcessBus, ...] = ()
         self._holding = False
+        self._burst = _Burst(self)
         self._waiting = 0
         self._closed = False
         hub = self._hub = _hub(self.channel)
@@ -127,37 +127,29 @@ class InProcessBus(BusABC):
             self._hub.refresh()
         return True
 
-    @contextlib.contextmanager
-    def burst(self) -> Iterator[None]:
-        """Frames this bus sends inside the block are queued and handed to the handlers
-        together when it ends (one handler call for a cycle's RPDOs instead of one per frame);
-        ``send()`` of the last frame of a burst returns before they are handled, the block's
-        end after."""
-        if self._holding:
-            yield
-            return
-        self._holding = True
-        try:
-            yield
-        finally:
-            self._holding = False
-            hub = self._hub
-            with hub.lock:
-                pending = any(m._queue for m in hub.handled)
-                d = hub.dispatcher
-                if not pending:
-                    return
-                if d is not None:
-                    if d != _get_ident() and self._handler is None:
-                        hub.waiters += 1
-                        try:
-                            while hub.dispatcher is not None:
-                                hub.idle.wait()
-                        finally:
-                            hub.waiters -= 1
-                    return
-                hub.dispatcher = _get_ident()
-            self._dispatch(hub)
+    def burst(self) -> "_Burst":
+        """A context manager: frames this bus sends inside the block are queued and handed to
+        the handlers together when it ends (one handler call for a cycle's RPDOs instead of one
+        per frame); ``send()`` returns before they are handled, the block's end after."""
+        return self._burst
+
+    def _end_burst(self) -> None:
+        hub = self._hub
+        with hub.lock:
+            d = hub.dispatcher
+            if not any(m._queue for m in hub.handled):
+                return
+            if d is not None:
+                if d != _get_ident() and self._handler is None:
+                    hub.waiters += 1
+                    try:
+                        while hub.dispatcher is not None:
+                            hub.idle.wait()
+                    finally:
+                        hub.waiters -= 1
+                return
+            hub.dispatcher = _get_ident()
+        self._dispatch(hub)
 
     @property
     def synchronous(self) -> bool:
@@ -293,6 +285,25 @@ class InProcessBus(BusABC):
     @staticmethod
     def _detect_available_configs() -> list[dict[str, Any]]:
         return []
+
+
+class _Burst:
+    """:meth:`InProcessBus.burst` (a plain class: reused every cycle, no generator)."""
+
+    __slots__ = ("bus", "outer")
+
+    def __init__(self, bus: InProcessBus) -> None:
+        self.bus = bus
+        self.outer = False
+
+    def __enter__(self) -> None:
+        self.outer = not self.bus._holding
+        self.bus._holding = True
+
+    def __exit__(self, *exc: object) -> None:
+        if self.outer:
+            self.bus._holding = False
+            self.bus._end_burst()
 
 
 def register_interface(name: str = INTERFACE) -> None:
