@@ -13,8 +13,8 @@ things differ, and they are why this interface exists (docs/runtime.md, "Lockste
 - **Delivery in the sender's thread.** A receiver may install a handler,
   :meth:`InProcessBus.set_handler`: a callable with no argument, called in the sending thread once
   frames are queued for it and before ``send()`` returns; it drains its bus with ``recv(0)``
-  (through any wrapper it holds, e.g. a fault injector). So when a master's SYNC ``send()`` returns, an
-  in-process rig that installed a handler has handled the SYNC and queued every TPDO it answered
+  (through any wrapper it holds, e.g. a fault injector). So when a master's SYNC ``send()``
+  returns, an in-process rig that installed a handler has handled the SYNC and queued every TPDO it answered
   with: nothing waits on a clock, a poll slice or a thread hand-over, and a frame that did not come
   is known to be missing at once. :attr:`InProcessBus.synchronous` tells a sender whether that
   holds (every other party of the channel has a handler).
