@@ -78,6 +78,9 @@ from stewart_hil.config import load_config  # noqa: E402
 from stewart_hil.runtime.record import percentiles  # noqa: E402
 from stewart_hil.transport import free_ports  # noqa: E402
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _verdict import Verdict  # noqa: E402
+
 EXE = Path(sys.executable).with_name("stewart-hil")
 INTERFACE = "udp_loopback"
 INTERFACE_WHY = (
@@ -574,53 +577,58 @@ def verdict(result: dict[str, Any], smoke: bool) -> dict[str, Any]:
     none, lateness p99 within the platform's + 150 us), its master process <= 300 us of CPU per
     cycle, TPDO latency p99 <= 400 us, and the inprocess case running its whole time. Issue 16's:
     two_process_monitor (the live view on, a client subscribed to every channel) against
-    two_process: controller CPU (the law's mean compute time) and the master process's CPU per
-    cycle at most 20 us more, lateness p99 within 10 %, and the client served."""
+    two_process of the same run: controller CPU (the law's mean compute time per cycle) and the
+    master process's CPU per cycle at most 20 us more, lateness p99 within 10 %; the client
+    served (correctness)."""
+    v = Verdict(smoke=smoke)
     plat = result.get("platform") or {}
     two = result.get("two_process") or {}
     inp = result.get("inprocess") or {}
-    goals: dict[str, dict[str, Any]] = {}
+    src = "issue 13"
 
-    def judge(name: str, value: Any, goal: str, passed: bool | None) -> None:
-        goals[name] = {"goal": goal, "value": value,
-                       "judged": passed is not None and not smoke,
-                       "passed": None if smoke else passed}
+    def goal(name: str, measured: Any, op: str, target: Any, why: str | None = None,
+             kind: str = "performance", source: str = src) -> None:
+        if smoke or why is not None:
+            v.not_judged(name, op, target, why or "smoke: 2 s per case", measured=measured,
+                         kind=kind, source=source)
+        else:
+            v.check(name, measured, op, target, kind=kind, source=source)
 
     if two and plat:
         pl = plat.get("late_cycles")
-        judge("two_process.late_cycles", two.get("late_cycles"),
-              "0 where the platform has 0" if pl == 0 else f"platform has {pl}: not judged",
-              (two.get("late_cycles") == 0) if pl == 0 and two.get("late_cycles") is not None
-              else None)
-        p99, pp99 = two.get("lateness_p99_us"), plat.get("lateness_p99_us")
-        judge("two_process.lateness_p99_us", p99, f"<= platform {pp99} + 150",
-              (p99 <= pp99 + 150.0) if p99 is not None and pp99 is not None else None)
+        goal("two_process.late_cycles", two.get("late_cycles"), "==", 0,
+             None if pl == 0 else f"the platform itself had {pl} late cycles")
+        pp99 = plat.get("lateness_p99_us")
+        goal("two_process.lateness_p99_us", two.get("lateness_p99_us"), "<=",
+             None if pp99 is None else pp99 + 150.0,
+             None if pp99 is not None else "no platform figure")
     if two:
-        cpu = two.get("master_process_cpu_us_per_cycle")
-        judge("two_process.master_process_cpu_us_per_cycle", cpu, "<= 300",
-              cpu <= 300.0 if cpu is not None else None)
-        lat = two.get("tpdo_latency_p99_us")
-        judge("two_process.tpdo_latency_p99_us", lat, "<= 400",
-              lat <= 400.0 if lat is not None else None)
+        goal("two_process.master_process_cpu_us_per_cycle",
+             two.get("master_process_cpu_us_per_cycle"), "<=", 300.0)
+        goal("two_process.tpdo_latency_p99_us", two.get("tpdo_latency_p99_us"), "<=", 400.0)
     mon = result.get("two_process_monitor") or {}
     if mon and two:
         for key in ("controller_cpu_us", "master_process_cpu_us_per_cycle"):
             a, b = mon.get(key), two.get(key)
             delta = round(a - b, 3) if a is not None and b is not None else None
-            judge(f"two_process_monitor.{key}_delta", delta, "<= +20 (against two_process)",
-                  delta <= 20.0 if delta is not None else None)
+            goal(f"two_process_monitor.{key}_delta_us", delta, "<=", 20.0,
+                 None if delta is not None else "not measured in both cases", source="issue 16")
         a, b = mon.get("lateness_p99_us"), two.get("lateness_p99_us")
-        judge("two_process_monitor.lateness_p99_us", a, f"within 10 % of two_process ({b})",
-              a <= 1.1 * b if a is not None and b is not None else None)
+        ratio = round(a / b, 3) if a is not None and b else None
+        goal("two_process_monitor.lateness_p99_ratio", ratio, "<=", 1.10,
+             None if ratio is not None else "not measured in both cases", source="issue 16")
         got = (mon.get("monitor_client") or {}).get("total") or 0
-        judge("two_process_monitor.client_messages", got, "> 0 (a client was served)", got > 0)
+        v.check("two_process_monitor.client_served", got > 0, "==", True, kind="correctness",
+                source="issue 16")
     if inp:
         req = result.get("cycles_requested")
-        ran = inp.get("stop_reason") == f"cycle limit ({req} cycles)" or \
-            inp.get("stop_reason") == "end of motion"
-        judge("inprocess.whole_run", inp.get("stop_reason"), "runs its whole time", ran)
-    judged = [g["passed"] for g in goals.values() if g["judged"]]
-    return {"smoke": smoke, "goals": goals, "ok": None if smoke else all(judged)}
+        ran = inp.get("stop_reason") in (f"cycle limit ({req} cycles)", "end of motion")
+        goal("inprocess.whole_run", ran, "==", True)
+    for name, case in (("inprocess", inp), ("two_process", two), ("two_process_monitor", mon)):
+        if case:
+            v.check(f"{name}.drives_disabled_at_the_end", case.get("drives_disabled"), "==",
+                    True, kind="correctness", source=src)
+    return v.as_dict()
 
 
 if __name__ == "__main__":
