@@ -203,6 +203,7 @@ def one_run(interface: str, channel: str, cycles: int, warmup: int, tmp: Path) -
         anomalies = 0
         start_err = max_err = 0.0
         with hw.cyclic():
+            hw.take_heartbeat()         # as the run loop: no thread of the master from here on
             for phase, n in (("warmup", warmup), ("timed", cycles)):
                 bad0 = bad_frames(hw, rig)
                 r0, (h0, e0) = rig.cpu_time_s(), handler_ns(meter)
