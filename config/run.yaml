@@ -21,3 +21,15 @@ run:
   # of run. docs/runtime.md, "The run directory".
   record:
     text_max_s: 120.0
+    # run.mcap (the run's channels and CAN frames for Foxglove and PlotJuggler) by another
+    # process: at `close` (from the loop's end, while the run shuts down; runs no longer than
+    # text_max_s, longer: `stewart-hil export RUN_DIR`), `during` the run (it follows run.bin and
+    # the CAN spool), or `never` (export only). auto: close (on a 2-core machine the writer during
+    # the run takes a fifth of a core from a real-time run and slows a lockstep loop by half:
+    # docs/monitor.md, "Where run.mcap is written").
+    mcap: auto
+  # The live view in Foxglove (`--monitor [HOST:]PORT`) and run.mcap's 3-D frames. docs/monitor.md.
+  monitor:
+    rate_hz: 50.0              # samples of the row channels per second of run time (live view)
+    queue: 64                  # samples waiting to be published at most; the oldest are dropped
+    client_backlog: 1024       # messages the SDK queues per viewer (it drops the oldest beyond)

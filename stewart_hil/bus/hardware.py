@@ -479,7 +479,7 @@ class DriveInterface:
             raise ValueError(f"write() expects {self.n} leg forces, got shape {f.shape}")
         tq = self._cmd[cia402.OD_TARGET_TORQUE]
         ok = False
-        if not math.isfinite(float(f.sum())) and not np.isfinite(f).all():
+        if not math.isfinite(f.dot(f)) and not np.isfinite(f).all():
             bad = [int(i) + 1 for i in np.flatnonzero(~np.isfinite(f))]
             msg = f"non-finite force command on leg(s) {bad}: zero torque sent instead"
             self._events.append(BusEvent("command", 0, None, 0, self._cycle, msg))
@@ -622,8 +622,7 @@ class DriveInterface:
             return
         code = data[0] | data[1] << 8
         leg = self.node_ids.index(node)
-        msg = (f"node {node}: EMCY 0x{code:04X} ({cia402.emcy_name(code)}), error register "
-               f"0x{data[2]:02X}")
+        msg = cia402.emcy_text(node, code, data[2])
         self._events.append(BusEvent("emcy", node, leg, code, self._cycle, msg))
         if code != cia402.EMCY_NO_ERROR:
             self._latch_fault(msg)
