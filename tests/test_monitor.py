@@ -309,7 +309,9 @@ def test_monitor_serves_every_channel(monitored_sim):
     scene = c["messages"]["/scene"][0][1]
     assert {e["id"] for e in scene["entities"]} >= {"base", "top", "housing0", "rod5"}
     events = [m["message"] for _, m in c["messages"]["/events"]]
-    assert any("phase enable" in e for e in events), events[:10]
+    # a phase change the client saw (which one depends on when it subscribed: a live view
+    # shows what happens from then on)
+    assert any(" -> " in e and "phase" in e for e in events), events[:10]
     stats = c["messages"]["/monitor"][-1][1]
     assert stats["rows_read"] > 0 and stats["rows_missed"] == 0
 
