@@ -34,6 +34,10 @@ control:
     load_min_speed_mps: 0.002     # hold the applied-force estimate while |y_dot_d| is below this
     pull_rate_per_s: 20.0         # projection branch 3: eps Gamma a = pull_rate (P(theta) - theta)
     layer_gain_fraction: 1.4      # eps_eff = max(eps1, rho^2 / (fraction x sampled-loop limit))
+    # RJTSC's terms, for the ablations (docs/results.md): every one on is the paper's law
+    estimator: fast               # fast: bounds follow the load estimate | conservative: fixed
+    nominal_dynamics: true        # M0, C0, G0 of the desired motion in u1 (eqs. 16-18, 26)
+    robust_term: true             # the Lyapunov robust term u2 (eq. 27)
   rjsc:
     kp: [1.5, 1.5, 1.5, 1.5, 1.5, 1.5]        # N/mm
     kv: [0.1, 0.1, 0.1, 0.1, 0.1, 0.1]        # N s/mm

@@ -50,6 +50,13 @@ rig:
   # Hard end stops of the legs (mechanical), metres of leg length.
   hard_stop_min_m: 0.645
   hard_stop_max_m: 0.955
+  # A load change during a run (the estimators' test, docs/results.md): at rig time at_s (s since
+  # the rig's first SYNC; null: never) an extra point mass of mass_kg is put at the platform's
+  # centre of mass (drives.plant.PlatformPlant.set_payload; on the single-cylinder rig: onto its
+  # weight).
+  load_step:
+    at_s: null
+    mass_kg: 100.0
   # Initial pose of the platform when the rig starts (held by friction), [m m m deg deg deg].
   initial_pose: [0.0, 0.0, -0.05, 0.0, 0.0, 0.0]
   seed: 1

@@ -220,6 +220,36 @@ def test_rjtsc_u1_and_u2_by_hand(cfg, model):
     assert float(rec["rho"]) == pytest.approx(rho)
 
 
+def test_rjtsc_ablations_remove_exactly_their_term(cfg, model):
+    """The switches of the ablation study (control.rjtsc.nominal_dynamics, robust_term,
+    estimator): each removes its term and nothing else."""
+    tab = synthetic_table()
+    y0 = tab.y_d[0] + np.array([5e-5, -1e-4, 0.0, 2e-5, 1e-4, -5e-5])
+    y = y0 + np.array([1e-6, 0.0, -2e-6, 0.0, 1e-6, 3e-6])
+
+    def step(*sets):
+        c = _rjtsc(cfg, model, *sets)
+        c.reset(tab, y0=y0)
+        c.update(0, y)
+        return c, {k: np.array(v, copy=True) for k, v in c.record().items()}
+
+    full, r = step()
+    nodyn, rn = step("control.rjtsc.nominal_dynamics=false")
+    e, ed, S1 = r["e"], r["e_dot"], 10.0
+    nominal = (tab.M0[0] @ (tab.y_d_ddot[0] - S1 * ed) + tab.C0[0] @ (tab.y_d_dot[0] - S1 * e)
+               + tab.G0[0])
+    np.testing.assert_allclose(rn["u1"], r["u1"] - nominal, atol=1e-9)
+    np.testing.assert_allclose(rn["u2"], r["u2"], atol=1e-12)
+    norob, rr = step("control.rjtsc.robust_term=false")
+    assert np.all(rr["u2"] == 0.0) and np.allclose(rr["u1"], r["u1"]) and float(rr["rho"]) == 0
+    np.testing.assert_allclose(rr["u"], r["u1"], atol=1e-9)
+    cons, rc = step("control.rjtsc.estimator=conservative")
+    assert full.est.moving and not cons.est.moving
+    assert full.describe()["terms"] == {"estimator": "fast", "nominal_dynamics": True,
+                                        "robust_term": True}
+    assert cons.describe()["terms"]["estimator"] == "conservative"
+
+
 def test_rjtsc_u2_outside_the_boundary_layer(cfg, model):
     tab = synthetic_table()
     ctrl = _rjtsc(cfg, model)

@@ -427,3 +427,16 @@ def test_heartbeat_consumer_blames_the_master_not_a_rig_stall(cfg, buses, stall)
         finally:
             stop.set()
             hb.join()
+
+
+def test_a_configured_load_step_lands_at_its_rig_time() -> None:
+    """rig.load_step: the extra mass goes onto the plant at the first SYNC at or after at_s of
+    rig time (the rig's time moves on SYNC only: the same cycle in every run)."""
+    c = load_config(sets=["rig.load_step.at_s=0.01", "rig.load_step.mass_kg=50"])
+    with can.Bus(interface="inprocess", channel="rig-load-step") as bus:
+        rig = Rig(c, bus)
+        while rig.sim_time_s < 0.01:         # SYNCs that start before at_s: no load yet
+            rig.sync()
+            assert rig.plant.payload[0] == 0.0
+        rig.sync()                            # the first SYNC at or after at_s
+        assert rig.plant.payload[0] == 50.0 and rig.load_step_at is None

@@ -93,6 +93,10 @@ class Rig:
         self._l0 = float(self.scaling.length_at_zero_m)
         self._mpc = float(self.scaling.metres_per_count)
         self.velocity_noise = float(cfg["rig"]["velocity_noise_mps"])
+        step = cfg["rig"]["load_step"]
+        #: rig time (s) of the configured load change (None: none), and its extra mass (kg)
+        self.load_step_at = None if step["at_s"] is None else float(step["at_s"])
+        self.load_step_kg = float(step["mass_kg"])
         self._rng = np.random.default_rng(int(cfg["rig"]["seed"]))
         self._clock = clock
         self.lock = threading.RLock()
@@ -201,6 +205,9 @@ class Rig:
         for i, d in enumerate(drives):
             tq[i] = d.torque_nm
         dt = drives[0].period_s
+        if self.load_step_at is not None and self.sim_time_s >= self.load_step_at:
+            self.plant.set_payload(self.load_step_kg)   # type: ignore[attr-defined]
+            self.load_step_at = None
         t0 = time.perf_counter()
         self.plant.advance(tq, dt)
         self.plant_s += time.perf_counter() - t0

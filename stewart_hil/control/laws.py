@@ -261,10 +261,14 @@ class RJTSC(_Robust):
     name = "RJTSC"
 
     def __init__(self, ctx: ControlContext, st: RobustSettings) -> None:
+        fast = st.estimator == "fast"
         est = FrictionEstimator(ctx.friction, ctx.gamma1, ctx.gamma2, ctx.load_range_n,
-                                ctx.period_s, moving=True, pull_rate_per_s=st.pull_rate_per_s)
+                                ctx.period_s, moving=fast,
+                                pull_rate_per_s=st.pull_rate_per_s if fast else 0.0)
         super().__init__(ctx, st, est)
         self.ma = ctx.actuator_mass_kg.copy()
+        self.nominal = st.nominal_dynamics
+        self.robust_on = st.robust_term
         self._lp = 1.0 - math.exp(-ctx.period_s / st.load_filter_s)
         self._u_prev = np.zeros(6)
         self._uf_prev = np.zeros(6)
@@ -286,22 +290,29 @@ class RJTSC(_Robust):
         # s = e_dot + S1 e
         np.multiply(s1, e, out=self.s)
         self.s += ed
-        # M0 (y_ddot_d - S1 e_dot)
-        np.multiply(s1, ed, out=a)
-        np.subtract(tab.y_d_ddot[k], a, out=a)
-        np.dot(tab.M0[k], a, out=self.u1)
-        # C0 (y_dot_d - S1 e)
-        np.multiply(s1, e, out=a)
-        np.subtract(tab.y_d_dot[k], a, out=a)
-        np.dot(tab.C0[k], a, out=b)
-        self.u1 += b
-        self.u1 += tab.G0[k]
+        if self.nominal:
+            # M0 (y_ddot_d - S1 e_dot)
+            np.multiply(s1, ed, out=a)
+            np.subtract(tab.y_d_ddot[k], a, out=a)
+            np.dot(tab.M0[k], a, out=self.u1)
+            # C0 (y_dot_d - S1 e)
+            np.multiply(s1, e, out=a)
+            np.subtract(tab.y_d_dot[k], a, out=a)
+            np.dot(tab.C0[k], a, out=b)
+            self.u1 += b
+            self.u1 += tab.G0[k]
+        else:                        # ablation: no nominal dynamics in u1
+            self.u1[:] = 0.0
         self.u1 += self.uf
         np.multiply(self.kp, e, out=a)
         self.u1 -= a
         np.multiply(self.kv, ed, out=a)
         self.u1 -= a
-        self._robust()
+        if self.robust_on:
+            self._robust()
+        else:                        # ablation: no robust term
+            self.u2[:] = 0.0
+            self.rho[()] = 0.0
 
     def _load(self, k: int, tab: "Table") -> F64:
         if self.st.load_estimate == "model":

@@ -162,14 +162,18 @@ class RobustSettings:
     pull_rate_per_s: float = 0.0
     actuator_inertia: bool = True
     layer_gain_fraction: float = 0.0
-
+    # RJTSC's terms, each of which can be switched off (the ablations of docs/results.md)
+    estimator: str = "fast"         # fast (load-scheduled bounds) | conservative (fixed bounds)
+    nominal_dynamics: bool = True   # M0, C0, G0 of the desired motion in u1
+    robust_term: bool = True        # u2
     @staticmethod
     def from_config(cfg: "Config", section: str, ctx: ControlContext) -> "RobustSettings":
         s = cfg["control"][section]
         g = ctx.gain_length_m
         extra: dict[str, Any] = {}
         for key in ("load_estimate", "load_filter_s", "load_min_speed_mps", "pull_rate_per_s",
-                    "actuator_inertia", "layer_gain_fraction"):
+                    "actuator_inertia", "layer_gain_fraction", "estimator", "nominal_dynamics",
+                    "robust_term"):
             if key in s:
                 extra[key] = s[key]
         if "pull_rate_per_s" in extra and extra["pull_rate_per_s"] * ctx.period_s >= 1.0:
@@ -195,6 +199,8 @@ class RobustSettings:
             d["load_estimate"] = {"kind": self.load_estimate, "filter_s": self.load_filter_s,
                                   "min_speed_mps": self.load_min_speed_mps}
             d["projection"] = {"branch3_pull_rate_per_s": self.pull_rate_per_s}
+            d["terms"] = {"estimator": self.estimator, "nominal_dynamics": self.nominal_dynamics,
+                          "robust_term": self.robust_term}
         else:
             d["actuator_inertia"] = self.actuator_inertia
         return d
