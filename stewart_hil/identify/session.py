@@ -107,7 +107,6 @@ def identify(cfg: Config, out_dir: str | Path | None = None, *, in_process: bool
     is None for an external drive). ``monitor`` (a :class:`stewart_hil.monitor.MonitorAddress`):
     the live view in Foxglove (stewart_hil.monitor.identify), listening before anything moves."""
     plan = load_plan(cfg)                       # ProtocolRefused before anything moves
-    p = plan.protocol
     live = _start_monitor(cfg, plan, monitor)   # ConfigError (--monitor) before anything moves
     try:
         return _identify(cfg, plan, out_dir, in_process, lockstep, changer, on_stroke, echo,
