@@ -136,20 +136,29 @@ class InProcessBus(BusABC):
     def _end_burst(self) -> None:
         hub = self._hub
         with hub.lock:
-            d = hub.dispatcher
-            if not any(m._queue for m in hub.handled):
+            if not any(m._queue for m in hub.handled) or self._join_dispatch(hub):
                 return
-            if d is not None:
-                if d != _get_ident() and self._handler is None:
-                    hub.waiters += 1
-                    try:
-                        while hub.dispatcher is not None:
-                            hub.idle.wait()
-                    finally:
-                        hub.waiters -= 1
-                return
-            hub.dispatcher = _get_ident()
         self._dispatch(hub)
+
+    def _join_dispatch(self, hub: _Hub) -> bool:
+        """With the hub's lock: when a dispatch loop runs, it delivers what this bus just
+        queued too. Sent from inside a handler (this thread's loop), or by a party that has a
+        handler itself (its own timer thread, which may hold locks its handler needs): return at
+        once. A plain party (the master) waits until that loop is done, so that `synchronous`
+        holds for it. True when a loop ran; otherwise this thread becomes the dispatcher (the
+        caller runs :meth:`_dispatch`)."""
+        d = hub.dispatcher
+        if d is None:
+            hub.dispatcher = _get_ident()
+            return False
+        if d != _get_ident() and self._handler is None:
+            hub.waiters += 1
+            try:
+                while hub.dispatcher is not None:
+                    hub.idle.wait()
+            finally:
+                hub.waiters -= 1
+        return True
 
     @property
     def synchronous(self) -> bool:
@@ -175,23 +184,10 @@ class InProcessBus(BusABC):
             if self._own:
                 self._echo(msg)
             self.stats["sent"] += 1
-            d = hub.dispatcher
-            if d is not None:
-                # the running loop delivers this frame too. Sent from inside a handler (this
-                # thread's loop), or by a party that has a handler itself (its own timer thread,
-                # which may hold locks its handler needs): return at once. A plain party (the
-                # master) waits until that loop is done, so that `synchronous` holds for it.
-                if d != _get_ident() and self._handler is None:
-                    hub.waiters += 1
-                    try:
-                        while hub.dispatcher is not None:
-                            hub.idle.wait()
-                    finally:
-                        hub.waiters -= 1
-                return
-            if self._holding or not hub.handled:
+            if hub.dispatcher is None and (self._holding or not hub.handled):
                 return                      # a burst, or nobody handles frames in this thread
-            hub.dispatcher = _get_ident()
+            if self._join_dispatch(hub):
+                return
         self._dispatch(hub)
 
     def _echo(self, msg: Message) -> None:
