@@ -317,7 +317,14 @@ def _setup_campaign(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rigs", type=int, help="how many rigs to draw (config/uncertainty.yaml)")
     p.add_argument("--seed", type=int, default=0, help="study seed (default 0): rig i of seed S "
                                                        "is always the same rig")
-    p.add_argument("--controllers", help="comma-separated subset of RJTSC,RJSC,PIDJSC")
+    p.add_argument("--controllers", help="comma-separated laws (RJTSC,RJSC,PIDJSC) and defined "
+                                         "variants; default: every defined variant, else the "
+                                         "three laws")
+    p.add_argument("--variant", action="append", default=[], metavar="NAME=LAW[+FILE][+K=V]",
+                   help="a law with settings of its own: configuration files and/or --set "
+                        "expressions joined by '+' (repeatable; docs/study.md, 'Variants')")
+    p.add_argument("--variants", metavar="FILE", help="a YAML file of variants: NAME: "
+                                                      "{controller, include, set}")
     p.add_argument("--motions", help="comma-separated motions (names in config/trajectories/ "
                                      "or YAML files); default the paper's six")
     p.add_argument("--out", metavar="DIR", help="campaign directory (store, rigs, report)")
@@ -339,7 +346,7 @@ def cmd_campaign(args: argparse.Namespace) -> int:
     from rich.markdown import Markdown
 
     from stewart_hil.errors import ConfigError
-    from stewart_hil.study.campaign import CONTROLLERS, MOTIONS, run_campaign
+    from stewart_hil.study.campaign import MOTIONS, run_campaign
     from stewart_hil.study.report import markdown, write_report
 
     cfg = load(args)
@@ -362,8 +369,12 @@ def cmd_campaign(args: argparse.Namespace) -> int:
         raise ConfigError("--cpus", str(args.cpus), "applies to the local Ray only (each node "
                                                     "of a cluster says its own: ray start "
                                                     "--num-cpus)")
-    ctrls = tuple(c.strip() for c in args.controllers.split(",")) if args.controllers \
-        else CONTROLLERS
+    from stewart_hil.study.variants import load_variants, parse_variant, select
+
+    defined = (load_variants(args.variants) if args.variants else []) + \
+        [parse_variant(v) for v in args.variant]
+    wanted = [c.strip() for c in args.controllers.split(",")] if args.controllers else None
+    ctrls = select(defined, wanted)
     mots = tuple(m.strip() for m in args.motions.split(",")) if args.motions else MOTIONS
     out = Path(args.out)
     ev, rep = run_campaign(cfg, out, rigs=args.rigs, seed=args.seed, controllers=ctrls,

@@ -44,7 +44,11 @@ def motion(tmp_path_factory):
 
 
 def _run_dirs() -> set[str]:
-    return {p for p in os.listdir(tempfile.gettempdir()) if p.startswith("stewart-hil-run-")}
+    """The temporary run directories of this test session's processes (its Ray workers): a
+    campaign running beside the tests on this machine has its own."""
+    ours = {str(p) for p in descendants(os.getpid())}
+    return {p for p in os.listdir(tempfile.gettempdir()) if p.startswith("stewart-hil-run-")
+            and p[len("stewart-hil-run-"):].split("-", 1)[0] in ours}
 
 
 @pytest.fixture(scope="module")

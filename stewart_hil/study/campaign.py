@@ -43,6 +43,7 @@ from stewart_hil.errors import ConfigError
 if TYPE_CHECKING:
     from stewart_hil.config.loader import Config
     from stewart_hil.study.store import Store
+    from stewart_hil.study.variants import Variant
 
 DOF = ("surge", "sway", "heave", "roll", "pitch", "yaw")
 CONTROLLERS = ("RJTSC", "RJSC", "PIDJSC")
@@ -60,7 +61,9 @@ class RunSpec:
     ``motion``: the label rows carry (a name in config/trajectories/, or a file's stem);
     ``motion_source``: what was asked for (a name or a path); ``motion_text``: a file motion's
     text, shipped to the worker (None for a name); ``params``: columns copied into the row (the
-    drawn parameters), not part of the key; ``max_cycles``: stop after this many cycles (tests).
+    drawn parameters), not part of the key; ``max_cycles``: stop after this many cycles (tests);
+    ``variant``: the label its rows carry and the report groups by (a :class:`Variant`'s name;
+    empty: the controller's name). It is not part of the key: the runs are what they run.
     """
 
     rig_index: int
@@ -72,6 +75,7 @@ class RunSpec:
     overrides: tuple[str, ...] = ()
     params: dict[str, float] = field(default_factory=dict, compare=False, hash=False)
     max_cycles: int | None = None
+    variant: str = field(default="", compare=False)
 
     @property
     def key(self) -> str:
@@ -84,7 +88,8 @@ class RunSpec:
     def identity(self) -> dict[str, Any]:
         """The columns every row of this spec carries, whatever became of the run."""
         return {"run_key": self.key, "rig_index": self.rig_index, "controller": self.controller,
-                "motion": self.motion, "motion_source": self.motion_source,
+                "variant": self.variant or self.controller, "motion": self.motion,
+                "motion_source": self.motion_source,
                 "overrides": json.dumps(list(self.overrides)), **self.params}
 
 
@@ -125,6 +130,36 @@ def code_version() -> str:
 def config_hash(data: Any) -> str:
     """sha256 of a configuration tree as canonical JSON (sorted keys)."""
     return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()
+
+
+#: sections that say how campaigns and tunings are run and reported, not what a run does: a
+#: store's fingerprint leaves them out (a new report bound or tuning setting keeps its rows)
+NOT_IN_RUNS = ("study", "tune")
+
+
+def runs_config(cfg: "Config") -> dict[str, Any]:
+    """The configuration without :data:`NOT_IN_RUNS`, as plain JSON data."""
+    return json.loads(json.dumps({k: v for k, v in cfg.to_dict().items()
+                                  if k not in NOT_IN_RUNS}, sort_keys=True, default=str))
+
+
+def runs_hash(cfg: "Config") -> str:
+    """The hash a store's fingerprint holds: :func:`runs_config`'s."""
+    return config_hash(runs_config(cfg))
+
+
+def config_differences(old: Any, new: Any, prefix: str = "") -> list[str]:
+    """The dotted keys where two configuration trees differ (added, removed or changed)."""
+    if isinstance(old, dict) and isinstance(new, dict):
+        out: list[str] = []
+        for k in sorted(set(old) | set(new)):
+            key = f"{prefix}.{k}" if prefix else str(k)
+            if k not in old or k not in new:
+                out.append(key)
+            else:
+                out += config_differences(old[k], new[k], key)
+        return out
+    return [] if old == new else [prefix]
 
 
 _ANSI = re.compile(r"\x1b\[[0-9;]*m")
@@ -218,9 +253,12 @@ def execute(spec: RunSpec, keep_dir: str | None = None) -> dict[str, Any]:
         cfg = load_config(cfg_file, list(spec.overrides) + ["can.commissioning=write"])
         row["config_hash"] = config_hash(cfg.to_dict())
         dof = DOF[load_trajectory(motion, cfg).commanded_dofs[0]]
+        # a run whose directory is deleted writes no text files and no run.mcap (a third of
+        # its time); a kept one gets them as stewart-hil sim would write them
+        files = None if keep_dir is not None else False
         opts = RunOptions(trajectory=motion, controller=spec.controller, lockstep=True,
                           out_dir=tmp / "run", plots=False, live=False, handle_signals=False,
-                          max_cycles=spec.max_cycles)
+                          max_cycles=spec.max_cycles, text=files, mcap=files)
         res = simulate(cfg, opts, echo=lambda line: None)
         row.update(summary_row(res.summary, dof))
         row["exit_code"] = int(res.exit_code)
@@ -511,17 +549,26 @@ def prepare_rigs(cfg: "Config", out_dir: Path, seed: int, rigs: int,
     return out
 
 
-def campaign_specs(rigs: Sequence[tuple[str, dict[str, float]]], controllers: Sequence[str],
+def campaign_specs(rigs: Sequence[tuple[str, dict[str, float]]],
+                   controllers: Sequence["str | Variant"],
                    motions: Sequence[tuple[str, str, str | None]],
                    overrides: Sequence[str] = (), max_cycles: int | None = None) -> list[RunSpec]:
-    """Every (rig, motion, controller) of a campaign, rig-major (the first rigs finish first)."""
-    return [RunSpec(i, text, c, label, source, mtext, tuple(overrides), params, max_cycles)
+    """Every (rig, motion, variant) of a campaign, rig-major (the first rigs finish first). A
+    name in ``controllers`` is the plain law; a :class:`Variant` adds its overrides after
+    ``overrides``."""
+    from stewart_hil.study.variants import Variant, plain
+
+    vs = [c if isinstance(c, Variant) else plain(c) for c in controllers]
+    return [RunSpec(i, text, v.controller, label, source, mtext,
+                    tuple(overrides) + v.overrides, params, max_cycles,
+                    variant=v.name if v.name != v.controller else "")
             for i, (text, params) in enumerate(rigs)
-            for (label, source, mtext) in motions for c in controllers]
+            for (label, source, mtext) in motions for v in vs]
 
 
 def run_campaign(cfg: "Config", out_dir: Path, *, rigs: int, seed: int,
-                 controllers: Sequence[str] = CONTROLLERS, motions: Sequence[str] = MOTIONS,
+                 controllers: Sequence["str | Variant"] = CONTROLLERS,
+                 motions: Sequence[str] = MOTIONS,
                  address: str | None = None, cpus: int | None = None, keep_runs: bool = False,
                  progress: bool = False, retry_errors: bool = False,
                  max_cycles: int | None = None) -> tuple[Evaluation, dict[str, Any]]:
@@ -529,28 +576,46 @@ def run_campaign(cfg: "Config", out_dir: Path, *, rigs: int, seed: int,
     Returns the evaluation and the report (``report.json``/``report.md``/box plots in DIR)."""
     from stewart_hil.study.report import write_report
     from stewart_hil.study.store import Store
+    from stewart_hil.study.variants import Variant, select, validate
 
     for c in controllers:
-        if c not in CONTROLLERS:
+        if not isinstance(c, Variant) and c not in CONTROLLERS:
             raise ConfigError("--controllers", c, f"unknown controller (one of "
                                                   f"{', '.join(CONTROLLERS)})")
+    variants = select([c for c in controllers if isinstance(c, Variant)],
+                      [c.name if isinstance(c, Variant) else c for c in controllers])
+    validate(variants, cfg)
     mspecs = [motion_spec(m, cfg) for m in motions]
     labels = [m[0] for m in mspecs]
     if len(set(labels)) != len(labels):
         raise ConfigError("--motions", ",".join(motions), "two motions share a name")
-    fingerprint = {"seed": int(seed), "config_hash": config_hash(cfg.to_dict())}
+    fingerprint = {"seed": int(seed), "config_hash": runs_hash(cfg)}
     with Store(out_dir) as store:
         meta = store.meta()
         if meta and {k: meta.get(k) for k in fingerprint} != fingerprint:
-            raise ConfigError(str(store.path), "", f"holds a campaign of seed {meta.get('seed')} "
-                                                   f"with another configuration; use another "
+            what = f"seed {meta.get('seed')}" if meta.get("seed") != seed else \
+                "another configuration"
+            if meta.get("seed") == seed and isinstance(meta.get("config"), dict):
+                diff = config_differences(meta["config"], runs_config(cfg))
+                what += f" (it differs at {', '.join(diff[:3])}" + \
+                    (f" and {len(diff) - 3} more keys)" if len(diff) > 3 else ")")
+            raise ConfigError(str(store.path), "", f"holds a campaign of {what}; use another "
                                                    f"--out, or the same --seed/--config/--set")
         if not meta:
-            store.set_meta({**fingerprint, "created": time.strftime("%Y-%m-%dT%H:%M:%SZ",
-                                                                    time.gmtime()),
+            store.set_meta({**fingerprint, "config": runs_config(cfg),
+                            "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
                             "code_version": code_version()})
         drawn = prepare_rigs(cfg, out_dir, seed, rigs, store)
-        specs = campaign_specs(drawn, controllers, mspecs, max_cycles=max_cycles)
+        known = dict(meta.get("variants") or {})
+        for v in variants:
+            if v.name != v.controller:
+                if v.name in known and known[v.name] != v.describe():
+                    raise ConfigError(v.origin or "--variant", v.name,
+                                      f"{store.path} holds a variant of this name with other "
+                                      f"settings; name this one otherwise")
+                known[v.name] = v.describe()
+        store.set_meta({"variants": known})
+        specs = campaign_specs(drawn, variants, mspecs, max_cycles=max_cycles)
         s = cfg["study"]
         ev = evaluate(specs, store, address=address, cpus=cpus, max_retries=int(s["max_retries"]),
                       task_cpus=float(s["task_cpus"]), window_per_cpu=int(s["window_per_cpu"]),

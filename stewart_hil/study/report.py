@@ -71,18 +71,26 @@ def bootstrap_median(r: np.ndarray, resamples: int, confidence: float,
     return med, float(np.quantile(meds, a)), float(np.quantile(meds, 1.0 - a))
 
 
-def summarize(rows: list[dict[str, Any]], cfg: "Config") -> dict[str, Any]:
-    """The report's figures (JSON-ready) from the store's rows."""
+def label(row: dict[str, Any]) -> str:
+    """What a row is reported under: its variant's name (a store made before variants existed
+    has none: its law's)."""
+    return row.get("variant") or row["controller"]
+
+
+def summarize(rows: list[dict[str, Any]], cfg: "Config",
+              order: Sequence[str] = ()) -> dict[str, Any]:
+    """The report's figures (JSON-ready) from the store's rows, per variant (``controllers``:
+    the plain laws first, then ``order``, then the rest by name)."""
     st = cfg["study"]
     bounds = st["bounds"]
     boot = st["bootstrap"]
-    controllers = _order({r["controller"] for r in rows}, CONTROLLERS)
+    controllers = _order({label(r) for r in rows}, list(CONTROLLERS) + list(order))
     motions = _order({r["motion"] for r in rows}, MOTIONS)
     cells: dict[str, dict[str, Any]] = {}
     for m in motions:
         cells[m] = {}
         for c in controllers:
-            rs = [r for r in rows if r["motion"] == m and r["controller"] == c]
+            rs = [r for r in rows if r["motion"] == m and label(r) == c]
             if not rs:
                 continue
             ok = [r for r in rs if r["status"] == "ok"]
@@ -112,13 +120,13 @@ def summarize(rows: list[dict[str, Any]], cfg: "Config") -> dict[str, Any]:
             by = {}
             for r in rows:
                 if r["motion"] == m and r["status"] == "ok" and r.get(col) is not None:
-                    by[(r["controller"], r["rig_index"], r.get("overrides"))] = float(r[col])
+                    by[(label(r), r["rig_index"])] = float(r[col])
             for a in controllers:
                 for b in controllers:
                     if a == b:
                         continue
-                    pairs = [(v, by[(b, rig, ov)]) for (c, rig, ov), v in by.items()
-                             if c == a and (b, rig, ov) in by]
+                    pairs = [(v, by[(b, rig)]) for (c, rig), v in by.items()
+                             if c == a and (b, rig) in by]
                     key = f"{a}/{b}"
                     if not pairs:
                         paired[m][col][key] = {"rigs": 0, "median": None, "low": None,
@@ -169,6 +177,15 @@ def markdown(rep: dict[str, Any], meta: dict[str, Any] | None = None) -> str:
     lines += [f"{rep['runs']} runs on {rep['rigs']} rigs: {rep['ok']} ok, {rep['faults']} faults, "
               f"{rep['errors']} errors; {rep['run_wall_s'] / 3600.0:.2f} h of run time; code "
               f"{', '.join(rep['code_versions']) or '-'}.", ""]
+    variants = {k: v for k, v in (meta.get("variants") or {}).items() if k in rep["controllers"]}
+    if variants:
+        lines += ["## Variants", "", "Each is a law with these settings over every rig's "
+                  "configuration (`--set` expressions).", ""]
+        for name, d in variants.items():
+            what = ", ".join(f"`{x}`" for x in d.get("from") or []) or "-"
+            lines.append(f"- **{name}**: {d.get('controller')} with {what} "
+                         f"({len(d.get('overrides') or [])} overrides)")
+        lines.append("")
     bound_names = list(b)
     lines += ["## Tracking error", "",
               "max |error| of the commanded DOF over the evaluated window (runs without a fault); "
@@ -215,12 +232,15 @@ def markdown(rep: dict[str, Any], meta: dict[str, Any] | None = None) -> str:
         lines += ["", f"## Paired ratios: {title}", "",
                   f"On the same rigs: the median of A / B over the rigs where both ran without a "
                   f"fault, its {100 * conf:.0f} % bootstrap interval, and how often A's figure is "
-                  f"the smaller.", "",
+                  f"the smaller (each pair once, A the earlier in the tables above; report.json "
+                  f"has both orders).", "",
                   "| motion | A / B | rigs | median ratio | interval | A wins |",
                   "|---|---|---|---|---|---|"]
+        rank = {c: i for i, c in enumerate(rep["controllers"])}
         for m in rep["motions"]:
             for pair, p in rep["paired"][m][col].items():
-                if p["rigs"] == 0:
+                a, _, b2 = pair.partition("/")
+                if p["rigs"] == 0 or rank.get(a, 0) > rank.get(b2, 0):
                     continue
                 lines.append(f"| {m} | {pair} | {p['rigs']} | {_f(p['median'], 3)} | "
                              f"[{_f(p['low'], 3)}, {_f(p['high'], 3)}] | "
@@ -250,7 +270,7 @@ def box_plots(out_dir: Path, rows: list[dict[str, Any]], rep: dict[str, Any]) ->
         panels = (("max_abs_error", "max |error|", unit),
                   ("fq_force_hf_rms_n", f"force rms above {cut}", "N"))
         for ax, (col, title, u) in zip(axes, panels):
-            data = [[r[col] for r in rows if r["motion"] == m and r["controller"] == c
+            data = [[r[col] for r in rows if r["motion"] == m and label(r) == c
                      and r["status"] == "ok" and r.get(col) is not None] for c in ctrls]
             if any(data):
                 ax.boxplot([d if d else [float("nan")] for d in data], showfliers=True)
@@ -278,7 +298,7 @@ def write_report(out_dir: Path, cfg: "Config") -> dict[str, Any]:
     with Store(out_dir) as store:
         rows = store.rows()
         meta = store.meta()
-    rep = summarize(rows, cfg)
+    rep = summarize(rows, cfg, list(meta.get("variants") or {}))
     rep["meta"] = meta
     rep["plots"] = [p.name for p in box_plots(Path(out_dir), rows, rep)] if rows else []
     (Path(out_dir) / "report.json").write_text(json.dumps(_clean(rep), indent=2) + "\n")

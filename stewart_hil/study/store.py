@@ -9,7 +9,8 @@ leaves every run it had recorded and nothing half-written. Other tools read it d
 Tables:
 
 - ``runs``: one row per run, keyed by ``run_key`` (a hash of what defines the run: the rig's
-  configuration text, the controller, the motion and any overrides). Fixed columns
+  configuration text, the controller, the motion and any overrides; ``variant`` is the name the
+  report groups by). Fixed columns
   (:data:`RUN_COLUMNS`) plus one column per drawn parameter (``p_*``, added as they appear);
 - ``rigs``: per rig index the drawn parameters as JSON and the configuration file's text;
 - ``meta``: what the campaign was started with (seed, configuration hash); a resume must match.
@@ -34,6 +35,7 @@ RUN_COLUMNS: dict[str, str] = {
     "run_key": "TEXT PRIMARY KEY",
     "rig_index": "INTEGER",
     "controller": "TEXT",
+    "variant": "TEXT",              # the label the report groups by: the law, or a variant's name
     "motion": "TEXT",
     "motion_source": "TEXT",
     "overrides": "TEXT",            # JSON list of --set expressions applied on top of the rig

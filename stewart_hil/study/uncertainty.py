@@ -260,14 +260,18 @@ def difference(data: Any, base: Any) -> Any:
 
 
 def rig_config(cfg: "Config", seed: int, index: int) -> dict[str, Any]:
-    """The configuration tree of drawn rig ``index``: what ``cfg`` sets beyond the defaults, and
-    the whole drawn ``rig`` section (paths absolute: the file may live anywhere)."""
+    """The configuration tree of drawn rig ``index``: what ``cfg`` sets beyond the defaults
+    (not the sections of how campaigns run, ``NOT_IN_RUNS``), and the whole drawn ``rig``
+    section (paths absolute: the file may live anywhere)."""
     from stewart_hil.config.loader import defaults
+    from stewart_hil.study.campaign import NOT_IN_RUNS
 
     base, _ = defaults(cfg.root)
     values = draw(cfg, seed, index)
     data = apply(cfg.to_dict(), values)
     out = difference(data, base) or {}
+    for section in NOT_IN_RUNS:
+        out.pop(section, None)
     out["rig"] = data["rig"]
     if "drive" in out and "eds" in out["drive"]:
         out["drive"]["eds"] = str(cfg.path("drive.eds").resolve())
