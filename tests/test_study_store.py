@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from stewart_hil.errors import ConfigError
-from stewart_hil.study.report import bootstrap_median, markdown, summarize, write_report
+from stewart_hil.study.report import (bootstrap_median, bootstrap_quantile, markdown, summarize,
+                                      write_report)
 from stewart_hil.study.store import RUN_COLUMNS, STORE_NAME, Store
 
 
@@ -69,6 +70,9 @@ def test_bootstrap_interval_holds_the_median():
     assert med == pytest.approx(float(np.median(r)))
     assert lo < med < hi and hi - lo < 0.3
     assert bootstrap_median(np.array([2.0]), 100, 0.95, rng) == (2.0, 2.0, 2.0)
+    lo9, hi9 = bootstrap_quantile(r, 0.9, 2000, 0.95, np.random.default_rng(1))
+    assert lo9 < float(np.quantile(r, 0.9)) < hi9 and lo9 > med
+    assert bootstrap_quantile(np.array([3.0]), 0.9, 100, 0.95, rng) == (3.0, 3.0)
 
 
 def _cfg():
@@ -91,6 +95,9 @@ def test_summary_statistics_bounds_and_paired_ratios():
     assert cell["max_abs_error"]["median"] == pytest.approx(np.median(errs))
     assert cell["max_abs_error"]["p90"] == pytest.approx(np.percentile(errs, 90))
     assert cell["max_abs_error"]["max"] == pytest.approx(0.10)
+    lo, hi = cell["max_abs_error"]["median_interval"]
+    assert lo < np.median(errs) < hi and 0.01 <= lo and hi <= 0.10
+    assert cell["max_abs_error"]["p90_interval"][1] <= 0.10
     # within 0.1 deg: all ten ok runs of 11 (the fault is not within); 0.3 deg the same
     assert cell["within"]["rjtsc"] == pytest.approx(10 / 11)
     pid = rep["cells"]["roll"]["PIDJSC"]

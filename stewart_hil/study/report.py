@@ -58,6 +58,24 @@ def bound_for(unit: str | None, bound: dict[str, float]) -> float | None:
     return None
 
 
+def bootstrap_quantile(x: np.ndarray, q: float, resamples: int, confidence: float,
+                       rng: np.random.Generator) -> tuple[float, float]:
+    """The percentile bootstrap interval of the ``q``-quantile (0..1) of ``x`` (resampling its
+    entries: here the rigs' runs of one cell)."""
+    x = np.asarray(x, dtype=float)
+    if x.size < 2:
+        v = float(np.quantile(x, q)) if x.size else float("nan")
+        return v, v
+    idx = rng.integers(0, x.size, size=(int(resamples), x.size))
+    qs = np.quantile(x[idx], q, axis=1)
+    a = (1.0 - confidence) / 2.0
+    return float(np.quantile(qs, a)), float(np.quantile(qs, 1.0 - a))
+
+
+#: the cell figures whose median and p90 get a bootstrap interval
+INTERVAL_FIGURES = ("max_abs_error", "rms_error", "fq_force_hf_rms_n")
+
+
 def bootstrap_median(r: np.ndarray, resamples: int, confidence: float,
                      rng: np.random.Generator) -> tuple[float, float, float]:
     """(median, low, high): the median of ``r`` and its percentile bootstrap interval."""
@@ -87,6 +105,7 @@ def summarize(rows: list[dict[str, Any]], cfg: "Config",
     controllers = _order({label(r) for r in rows}, list(CONTROLLERS) + list(order))
     motions = _order({r["motion"] for r in rows}, MOTIONS)
     cells: dict[str, dict[str, Any]] = {}
+    cell_rng = np.random.default_rng(int(boot["seed"]) + 1)
     for m in motions:
         cells[m] = {}
         for c in controllers:
@@ -103,6 +122,12 @@ def summarize(rows: list[dict[str, Any]], cfg: "Config",
                 "within": {}}
             for col, _, _ in ERROR_FIGURES + FORCE_FIGURES:
                 cell[col] = _stats([r.get(col) for r in ok])
+                if col in INTERVAL_FIGURES and cell[col]["n"]:
+                    a = np.asarray([r[col] for r in ok if r.get(col) is not None
+                                    and math.isfinite(r[col])], dtype=float)
+                    for name, q in (("median", 0.5), ("p90", 0.9)):
+                        cell[col][f"{name}_interval"] = list(bootstrap_quantile(
+                            a, q, int(boot["resamples"]), float(boot["confidence"]), cell_rng))
             for name, b in bounds.items():
                 lim = bound_for(unit, b)
                 cell["within"][name] = None if lim is None else float(np.mean(
@@ -166,6 +191,13 @@ def _f(v: Any, digits: int = 4) -> str:
     return f"{v:.{digits}g}"
 
 
+def _iv(stats: dict[str, Any], name: str) -> str:
+    iv = stats.get(f"{name}_interval")
+    if not iv or iv[0] is None:
+        return ""
+    return f"[{_f(iv[0], 3)}, {_f(iv[1], 3)}]"
+
+
 def markdown(rep: dict[str, Any], meta: dict[str, Any] | None = None) -> str:
     """The report as Markdown."""
     meta = meta or {}
@@ -184,11 +216,13 @@ def markdown(rep: dict[str, Any], meta: dict[str, Any] | None = None) -> str:
         for name, d in variants.items():
             what = ", ".join(f"`{x}`" for x in d.get("from") or []) or "-"
             lines.append(f"- **{name}**: {d.get('controller')} with {what} "
-                         f"({len(d.get('overrides') or [])} overrides)")
+                         f"(overrides: {len(d.get('overrides') or [])})")
         lines.append("")
     bound_names = list(b)
     lines += ["## Tracking error", "",
-              "max |error| of the commanded DOF over the evaluated window (runs without a fault); "
+              "max |error| of the commanded DOF over the evaluated window (runs without a fault), "
+              f"median and p90 with their {100 * rep['bootstrap']['confidence']:.0f} % bootstrap "
+              "intervals (resampling the rigs); "
               "within: the fraction of all runs inside the paper's bound "
               + ", ".join(f"{n} ({b[n]['rotation_deg']:g} deg / {b[n]['translation_mm']:g} mm)"
                           for n in bound_names) + ".", "",
@@ -203,7 +237,8 @@ def markdown(rep: dict[str, Any], meta: dict[str, Any] | None = None) -> str:
             s = cell["max_abs_error"]
             u = cell["unit"] or ""
             lines.append(f"| {m} | {c} | {cell['runs']} | {cell['faults']} | {cell['errors']} | "
-                         f"{_f(s['median'])} {u} | {_f(s['p90'])} {u} | {_f(s['max'])} {u} | "
+                         f"{_f(s['median'])} {_iv(s, 'median')} {u} | "
+                         f"{_f(s['p90'])} {_iv(s, 'p90')} {u} | {_f(s['max'])} {u} | "
                          + " | ".join("-" if cell["within"][n] is None
                                       else f"{100 * cell['within'][n]:.0f} %"
                                       for n in bound_names) + " |")
@@ -223,8 +258,9 @@ def markdown(rep: dict[str, Any], meta: dict[str, Any] | None = None) -> str:
             f, hz, mo = cell["fq_force_hf_rms_n"], cell["fq_force_hf_peak_hz"], \
                 cell["fq_motion_hf_rms_um"]
             pk, sat = cell["fq_force_peak_ratio"], cell["fq_saturated_cycles"]
-            lines.append(f"| {m} | {c} | {_f(f['median'], 3)} / {_f(f['p90'], 3)} / "
-                         f"{_f(f['max'], 3)} | {_f(hz['median'], 3)} | {_f(mo['median'], 3)} / "
+            lines.append(f"| {m} | {c} | {_f(f['median'], 3)} {_iv(f, 'median')} / "
+                         f"{_f(f['p90'], 3)} {_iv(f, 'p90')} / {_f(f['max'], 3)} | "
+                         f"{_f(hz['median'], 3)} | {_f(mo['median'], 3)} / "
                          f"{_f(mo['p90'], 3)} / {_f(mo['max'], 3)} | {_f(pk['median'], 3)} / "
                          f"{_f(pk['max'], 3)} | {_f(sat['max'])} |")
     conf = rep["bootstrap"]["confidence"]
