@@ -384,6 +384,103 @@ _register("campaign", "every law over randomized rigs as Ray tasks, resumable; '
           "report DIR' for the statistics", _setup_campaign, "stewart_hil.cli:cmd_campaign")
 
 
+def _setup_tune(p: argparse.ArgumentParser) -> None:
+    _common(p)
+    p.add_argument("action", nargs="?", choices=("report",),
+                   help="'report DIR': write and print the report of a tuning directory")
+    p.add_argument("report_dir", nargs="?", metavar="DIR", help="the tuning directory")
+    p.add_argument("--controller", help="the law to tune: RJTSC, RJSC or PIDJSC")
+    p.add_argument("--rigs", type=int, help="training rigs drawn with the seed "
+                                            "(config/uncertainty.yaml)")
+    p.add_argument("--trials", type=int, help="trials in total (the same command with more "
+                                              "continues the study)")
+    p.add_argument("--seed", type=int, default=0, help="tuning seed (default 0): the training "
+                                                       "rigs and the sampler")
+    p.add_argument("--motions", help="comma-separated tuning motions (default: the paper's six, "
+                                     "shortened: docs/tuning.md)")
+    p.add_argument("--candidates", type=int, default=5,
+                   help="the best trials whose margins are checked, best first (default 5)")
+    p.add_argument("--out", metavar="DIR", help="tuning directory (tune.sqlite, campaign.sqlite, "
+                                                "report, <law>.yaml)")
+    p.add_argument("--address", help="an existing Ray cluster: auto or HOST:PORT (default: a "
+                                     "local Ray on 127.0.0.1, started and stopped here)")
+    p.add_argument("--cpus", "--jobs", dest="cpus", type=int,
+                   help="workers of the local Ray (default: one per core)")
+
+
+def cmd_tune(args: argparse.Namespace) -> int:
+    """One tuning procedure for every law, with stability margins (docs/tuning.md); or
+    `tune report DIR`."""
+    import shlex
+    from pathlib import Path
+
+    from rich.console import Console
+    from rich.markdown import Markdown
+
+    from stewart_hil.errors import ConfigError
+    from stewart_hil.study.campaign import CONTROLLERS
+
+    cfg = load(args)
+    from stewart_hil.study import tune
+
+    if args.action == "report":
+        if not args.report_dir:
+            raise ConfigError("tune report", "DIR", "missing: the tuning directory")
+        rep = tune.write_report(Path(args.report_dir))
+        Console().print(Markdown(tune.markdown(rep)))
+        print(f"report: {Path(args.report_dir) / 'report.md'}")
+        return 0
+    if args.report_dir:
+        raise ConfigError("tune", args.report_dir, "unexpected argument (did you mean "
+                                                   "'tune report DIR'?)")
+    if not args.controller or args.controller not in CONTROLLERS:
+        raise ConfigError("--controller", args.controller or "",
+                          f"required: one of {', '.join(CONTROLLERS)}")
+    for opt, v in (("--rigs", args.rigs), ("--trials", args.trials)):
+        if v is None or v < 1:
+            raise ConfigError(opt, "" if v is None else str(v), "required: a positive number")
+    if args.seed < 0:
+        raise ConfigError("--seed", str(args.seed), "must be >= 0")
+    if args.candidates < 1:
+        raise ConfigError("--candidates", str(args.candidates), "must be >= 1")
+    if not args.out:
+        raise ConfigError("--out", "", "required: the tuning directory")
+    if args.cpus is not None and args.cpus < 1:
+        raise ConfigError("--cpus", str(args.cpus), "must be >= 1")
+    if args.cpus is not None and args.address:
+        raise ConfigError("--cpus", str(args.cpus), "applies to the local Ray only (each node "
+                                                    "of a cluster says its own: ray start "
+                                                    "--num-cpus)")
+    require_rig()
+    margins = tune.MarginSettings(candidates=args.candidates)
+    hw_cfg = tune.hardware_config(args.config, args.set, margins.hardware)
+    motions = [m.strip() for m in args.motions.split(",")] if args.motions else None
+    command = "stewart-hil " + " ".join(shlex.quote(a) for a in sys.argv[1:]) \
+        if sys.argv and sys.argv[0].endswith("stewart-hil") else ""
+    res = tune.run_tune(cfg, Path(args.out), controller=args.controller, rigs=args.rigs,
+                        trials=args.trials, seed=args.seed, hw_cfg=hw_cfg, motions=motions,
+                        address=args.address, cpus=args.cpus, progress=sys.stdout.isatty(),
+                        margins=margins, command=command)
+    Console().print(Markdown(tune.markdown(res.report)))
+    print(f"tuning directory: {res.out_dir} ({res.trials} trials, {res.ran_trials} now; "
+          f"{res.runs_ran} runs now; {res.wall_s:.0f} s)")
+    if res.interrupted:
+        print(f"stewart-hil tune: stopped by a signal; the same command resumes",
+              file=sys.stderr)
+        return 128 + int(res.signal or 2)
+    if res.yaml_path is not None:
+        print(f"accepted gains: {res.yaml_path}")
+        return 0
+    print("stewart-hil tune: no candidate met every margin (no gains file written)",
+          file=sys.stderr)
+    return 1
+
+
+_register("tune", "tune one law's gains on randomized training rigs with stability margins "
+          "(Optuna + Ray), resumable; 'tune report DIR' for the report", _setup_tune,
+          "stewart_hil.cli:cmd_tune")
+
+
 def _setup_identify(p: argparse.ArgumentParser) -> None:
     _common(p)
     _bus_args(p)

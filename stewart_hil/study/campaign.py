@@ -194,10 +194,14 @@ def sweep_run_dirs(parent: Path | None = None) -> int:
     return n
 
 
-def execute(spec: RunSpec, keep_dir: str | None = None) -> dict[str, Any]:
+def execute(spec: RunSpec, keep_dir: str | None = None, *, text: bool | None = None,
+            mcap: bool | None = None) -> dict[str, Any]:
     """Run ``spec`` (a lockstep ``stewart-hil sim`` run) and return its row; never raises for
     what the run does (a fault or an exception is a row with status ``fault``/``error`` and its
-    reason). The run directory is deleted unless ``keep_dir`` is given (then it is moved there)."""
+    reason). The run directory is deleted unless ``keep_dir`` is given (then it is moved there).
+    ``text``/``mcap``: :class:`~stewart_hil.runtime.loop.RunOptions`' (None: as the
+    configuration says; False: run.csv, the CAN log's text and run.mcap are not written, which
+    saves about a quarter of a short run's wall time; the row's figures are the same)."""
     t0 = time.perf_counter()
     row: dict[str, Any] = spec.identity()
     row.update({"node": f"{socket.gethostname()}:{os.getpid()}", "code_version": code_version()})
@@ -220,7 +224,7 @@ def execute(spec: RunSpec, keep_dir: str | None = None) -> dict[str, Any]:
         dof = DOF[load_trajectory(motion, cfg).commanded_dofs[0]]
         opts = RunOptions(trajectory=motion, controller=spec.controller, lockstep=True,
                           out_dir=tmp / "run", plots=False, live=False, handle_signals=False,
-                          max_cycles=spec.max_cycles)
+                          max_cycles=spec.max_cycles, text=text, mcap=mcap)
         res = simulate(cfg, opts, echo=lambda line: None)
         row.update(summary_row(res.summary, dof))
         row["exit_code"] = int(res.exit_code)
