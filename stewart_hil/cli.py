@@ -465,7 +465,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
     print(f"tuning directory: {res.out_dir} ({res.trials} trials, {res.ran_trials} now; "
           f"{res.runs_ran} runs now; {res.wall_s:.0f} s)")
     if res.interrupted:
-        print(f"stewart-hil tune: stopped by a signal; the same command resumes",
+        print("stewart-hil tune: stopped by a signal; the same command resumes",
               file=sys.stderr)
         return 128 + int(res.signal or 2)
     if res.yaml_path is not None:

@@ -194,14 +194,10 @@ def sweep_run_dirs(parent: Path | None = None) -> int:
     return n
 
 
-def execute(spec: RunSpec, keep_dir: str | None = None, *, text: bool | None = None,
-            mcap: bool | None = None) -> dict[str, Any]:
+def execute(spec: RunSpec, keep_dir: str | None = None) -> dict[str, Any]:
     """Run ``spec`` (a lockstep ``stewart-hil sim`` run) and return its row; never raises for
     what the run does (a fault or an exception is a row with status ``fault``/``error`` and its
-    reason). The run directory is deleted unless ``keep_dir`` is given (then it is moved there).
-    ``text``/``mcap``: :class:`~stewart_hil.runtime.loop.RunOptions`' (None: as the
-    configuration says; False: run.csv, the CAN log's text and run.mcap are not written, which
-    saves about a quarter of a short run's wall time; the row's figures are the same)."""
+    reason). The run directory is deleted unless ``keep_dir`` is given (then it is moved there)."""
     t0 = time.perf_counter()
     row: dict[str, Any] = spec.identity()
     row.update({"node": f"{socket.gethostname()}:{os.getpid()}", "code_version": code_version()})
@@ -222,9 +218,12 @@ def execute(spec: RunSpec, keep_dir: str | None = None, *, text: bool | None = N
         cfg = load_config(cfg_file, list(spec.overrides) + ["can.commissioning=write"])
         row["config_hash"] = config_hash(cfg.to_dict())
         dof = DOF[load_trajectory(motion, cfg).commanded_dofs[0]]
+        # a run whose directory is deleted writes no text files and no run.mcap (a third of
+        # its time); a kept one gets them as stewart-hil sim would write them
+        files = None if keep_dir is not None else False
         opts = RunOptions(trajectory=motion, controller=spec.controller, lockstep=True,
                           out_dir=tmp / "run", plots=False, live=False, handle_signals=False,
-                          max_cycles=spec.max_cycles, text=text, mcap=mcap)
+                          max_cycles=spec.max_cycles, text=files, mcap=files)
         res = simulate(cfg, opts, echo=lambda line: None)
         row.update(summary_row(res.summary, dof))
         row["exit_code"] = int(res.exit_code)

@@ -1,4 +1,4 @@
-"""``stewart-hil tune``: one tuning procedure for every law, with stability margins (docs/tuning.md).
+"""``stewart-hil tune``: one tuning procedure for every law, with stability margins.
 
 The procedure, the same for RJTSC, RJSC and PIDJSC:
 
@@ -51,7 +51,7 @@ import numpy as np
 
 from stewart_hil.errors import ConfigError
 from stewart_hil.study.campaign import (CONTROLLERS, MOTIONS, RunSpec, code_version,
-                                        config_hash, evaluate, execute)
+                                        config_hash, evaluate)
 
 if TYPE_CHECKING:
     from stewart_hil.config.loader import Config
@@ -372,10 +372,14 @@ def delay_fault(cfg: "Config", syncs: int = 1) -> str:
 
 def _spec(st: TuneSettings, rig: TrainingRig, motion: Motion, sets: Sequence[str],
           text: str | None = None, margin: str = "none") -> RunSpec:
-    return RunSpec(rig.index, text if text is not None else rig.text, st.controller,
-                   motion.label, f"{motion.label}.yaml", motion.text,
-                   tuple(st.sets) + tuple(sets), {**rig.params, "tune_margin": margin},
-                   st.max_cycles)
+    """One run: the rig (its text, or ``text``), the law, the motion (shipped as text), the
+    tuning's overrides and then ``sets``; the row carries the drawn parameters and
+    ``tune_margin`` (the margin's name, ``none`` for a trial's own run)."""
+    return RunSpec(rig_index=rig.index, config_text=text if text is not None else rig.text,
+                   controller=st.controller, motion=motion.label,
+                   motion_source=f"{motion.label}.yaml", motion_text=motion.text,
+                   overrides=tuple(st.sets) + tuple(sets),
+                   params={**rig.params, "tune_margin": margin}, max_cycles=st.max_cycles)
 
 
 def trial_specs(st: TuneSettings, rigs: Sequence[TrainingRig],
@@ -455,7 +459,7 @@ def judge_margin(base_rows: Sequence[dict[str, Any] | None],
         return MarginResult(None)
     res = MarginResult(True, runs=len(rows))
     ratios, costs = [], []
-    for b, r in zip(base_rows, rows):
+    for b, r in zip(base_rows, rows, strict=True):
         assert b is not None and r is not None
         cb = run_cost(b, st.cost, st.max_cycles)
         cr = run_cost(r, st.cost, st.max_cycles)
@@ -567,12 +571,6 @@ def ranking(study: Any) -> list[Any]:
 # Running it.
 
 
-def _runner(spec: RunSpec, keep_dir: str | None) -> dict[str, Any]:
-    """The Ray task body of a tuning run: :func:`execute` without the text record and run.mcap
-    (run.json's figures only; a quarter of a short run's wall time)."""
-    return execute(spec, keep_dir, text=False, mcap=False)
-
-
 @dataclass
 class TuneResult:
     """What :func:`run_tune` did and found."""
@@ -608,8 +606,7 @@ class _Engine:
             self.ray_up = True
         ev = evaluate(specs, self.store, address=self.address, cpus=self.cpus,
                       max_retries=int(self.s["max_retries"]), task_cpus=float(self.s["task_cpus"]),
-                      window_per_cpu=int(self.s["window_per_cpu"]), runner=_runner,
-                      label="tuning runs")
+                      window_per_cpu=int(self.s["window_per_cpu"]), label="tuning runs")
         self.ran += ev.ran
         return ev
 
@@ -628,10 +625,14 @@ def run_tune(cfg: "Config", out_dir: Path, *, controller: str, rigs: int, trials
              seed: int, hw_cfg: "Config | None" = None, motions: Sequence[str] | None = None,
              address: str | None = None, cpus: int | None = None, progress: bool = False,
              max_cycles: int | None = None, margins: MarginSettings | None = None,
-             command: str = "", echo: Callable[[str], None] = print) -> TuneResult:
+             sets: Sequence[str] = TUNE_SETS, command: str = "",
+             echo: Callable[[str], None] = print) -> TuneResult:
     """``stewart-hil tune``: run the study up to ``trials`` completed trials, then check the
     margins of the best trials and write the accepted gains and the report (module docstring).
-    Every input is checked before Ray starts (one-line :class:`ConfigError`)."""
+    ``sets``: overrides of every run (default :data:`TUNE_SETS`); ``max_cycles``: every run
+    stops there (tests; a run stopped there counts as complete); ``margins.candidates`` 0: no
+    margins are checked. Every input is checked before Ray starts (one-line
+    :class:`ConfigError`)."""
     from stewart_hil.study.campaign import _StopFlag
     from stewart_hil.study.store import Store
 
@@ -645,12 +646,13 @@ def run_tune(cfg: "Config", out_dir: Path, *, controller: str, rigs: int, trials
     if seed < 0:
         raise ConfigError("--seed", str(seed), "must be >= 0")
     out_dir = Path(out_dir)
-    hw_cfg = hw_cfg if hw_cfg is not None else hardware_config(None, [])
+    margins = margins or MarginSettings()
+    hw_cfg = hw_cfg if hw_cfg is not None else hardware_config(None, [], margins.hardware)
     st = TuneSettings(controller, int(seed), int(rigs), tuning_motions(cfg, motions),
-                      max_cycles=max_cycles, margins=margins or MarginSettings())
+                      sets=tuple(sets), max_cycles=max_cycles, margins=margins)
     fp = st.fingerprint(config_hash(cfg.to_dict()))
     fp_hash = hashlib.sha256(json.dumps(fp, sort_keys=True).encode()).hexdigest()
-    optuna = _optuna()
+    _optuna()                                   # installed, or one line
     res = TuneResult(out_dir, 0, 0, 0)
     if (out_dir / TUNE_STORE).exists():           # a resume: the same tuning, or one line
         _check_resume(open_study(out_dir, controller, create=False), fp, out_dir / TUNE_STORE)
@@ -681,13 +683,7 @@ def run_tune(cfg: "Config", out_dir: Path, *, controller: str, rigs: int, trials
             done = completed(study)
             if len(done) >= trials:
                 break
-            stale = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,))
-            if stale:
-                number, gains = stale[0].number, dict(stale[0].params)
-            else:
-                study.sampler = _sampler(seed, len(study.get_trials(deepcopy=False)))
-                trial = study.ask(dists)
-                number, gains = trial.number, dict(trial.params)
+            number, gains = next_trial(study, seed, dists)
             specs = trial_specs(st, train, gains)
             ev = engine(specs)
             if ev.interrupted:
@@ -723,41 +719,70 @@ def check_margins(study: Any, st: TuneSettings, train: Sequence[TrainingRig], cf
                   engine: "_Engine", echo: Callable[[str], None] = print,
                   stop: Any = None) -> list[dict[str, Any]]:
     """The margins of the best trials, best first, until one passes (at most ``candidates``);
-    runs what the store lacks. One entry per candidate: trial, value, gains, per margin
-    (:class:`MarginResult`) and ``accepted``. A candidate one of whose own training runs did not
-    complete is rejected without running its margins."""
+    runs what the store lacks. One entry per candidate (:func:`candidate_margins`) with its
+    trial number and value."""
     out: list[dict[str, Any]] = []
     for t in ranking(study)[:st.margins.candidates]:
-        gains = dict(t.params)
-        entry: dict[str, Any] = {"trial": t.number, "value": t.value, "gains": gains,
-                                 "margins": {n: asdict(MarginResult(None)) for n in MARGINS},
-                                 "accepted": False}
+        entry = {"trial": t.number, "value": t.value,
+                 **candidate_margins(st, train, dict(t.params), cfg, engine, echo, stop,
+                                     f"trial {t.number}")}
         out.append(entry)
-        base = trial_specs(st, train, gains)
-        base_rows = engine(base).ordered(base)
-        if len(base_rows) != len(base) or any(not run_complete(r, st.max_cycles)
-                                              for r in base_rows):
-            entry["skipped"] = "a training run of the trial itself did not complete"
-            continue
-        mspecs = margin_specs(st, train, gains, cfg)
-        echo(f"margins of trial {t.number} (value {t.value:.4g}): "
-             f"{sum(len(v) for v in mspecs.values())} runs")
-        ev = engine([s for v in mspecs.values() for s in v])
-        if ev.interrupted:
-            if stop is not None:
-                stop.set, stop.signal = True, ev.signal
-            break
-        ok = True
-        for name in MARGINS:
-            m = judge_margin(base_rows, [ev.rows.get(s.key) for s in mspecs[name]], st)
-            entry["margins"][name] = _jsonable(asdict(m))
-            ok = ok and m.passed is True
-        entry["accepted"] = ok
-        echo(f"  trial {t.number}: " + ", ".join(
-            f"{n} {'pass' if entry['margins'][n]['passed'] else 'FAIL'}" for n in MARGINS))
-        if ok:
+        if entry["accepted"] or (stop is not None and stop.set):
             break
     return out
+
+
+def candidate_margins(st: TuneSettings, train: Sequence[TrainingRig], gains: dict[str, float],
+                      cfg: "Config", engine: Callable[[Sequence[RunSpec]], Any],
+                      echo: Callable[[str], None] = print, stop: Any = None,
+                      label: str = "candidate") -> dict[str, Any]:
+    """Every margin of one gain set on the training rigs: ``{"gains", "margins": {name:
+    MarginResult as a dict}, "accepted"}`` (+ ``skipped`` when one of its own training runs did
+    not complete: then nothing more is run and it is rejected). ``engine(specs)`` runs specs
+    (an :class:`Evaluation` back)."""
+    entry: dict[str, Any] = {"gains": dict(gains),
+                             "margins": {n: asdict(MarginResult(None)) for n in MARGINS},
+                             "accepted": False}
+    base = trial_specs(st, train, gains)
+    ev = engine(base)
+    base_rows = ev.ordered(base)
+    if ev.interrupted:
+        if stop is not None:
+            stop.set, stop.signal = True, ev.signal
+        return entry
+    if len(base_rows) != len(base) or any(not run_complete(r, st.max_cycles)
+                                          for r in base_rows):
+        entry["skipped"] = "a training run of the gain set itself did not complete"
+        return entry
+    mspecs = margin_specs(st, train, gains, cfg)
+    echo(f"margins of {label}: {sum(len(v) for v in mspecs.values())} runs")
+    ev = engine([s for v in mspecs.values() for s in v])
+    if ev.interrupted:
+        if stop is not None:
+            stop.set, stop.signal = True, ev.signal
+        return entry
+    ok = True
+    for name in MARGINS:
+        m = judge_margin(base_rows, [ev.rows.get(s.key) for s in mspecs[name]], st)
+        entry["margins"][name] = _jsonable(asdict(m))
+        ok = ok and m.passed is True
+    entry["accepted"] = ok
+    echo(f"  {label}: " + ", ".join(
+        f"{n} {'pass' if entry['margins'][n]['passed'] else 'FAIL'}" for n in MARGINS))
+    return entry
+
+
+def next_trial(study: Any, seed: int, dists: dict[str, Any]) -> tuple[int, dict[str, float]]:
+    """The trial to evaluate next: a stale ``RUNNING`` one (a killed or interrupted call left
+    it; its parameters again), else a new one asked of TPE seeded from (seed, the number of
+    trials so far): a resumed study asks what an uninterrupted one would have."""
+    optuna = _optuna()
+    stale = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,))
+    if stale:
+        return stale[0].number, dict(stale[0].params)
+    study.sampler = _sampler(seed, len(study.get_trials(deepcopy=False)))
+    trial = study.ask(dists)
+    return trial.number, dict(trial.params)
 
 
 class _TrialBar:
