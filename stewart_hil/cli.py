@@ -430,9 +430,6 @@ def cmd_tune(args: argparse.Namespace) -> int:
         Console().print(Markdown(tune.markdown(rep)))
         print(f"report: {Path(args.report_dir) / 'report.md'}")
         return 0
-    if args.report_dir:
-        raise ConfigError("tune", args.report_dir, "unexpected argument (did you mean "
-                                                   "'tune report DIR'?)")
     if not args.controller or args.controller not in CONTROLLERS:
         raise ConfigError("--controller", args.controller or "",
                           f"required: one of {', '.join(CONTROLLERS)}")

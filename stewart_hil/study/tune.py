@@ -518,6 +518,8 @@ def open_study(out_dir: Path, controller: str | None, create: bool) -> Any:
         if tables and "studies" not in tables:
             raise ConfigError(str(path), "", f"not a tuning store (an SQLite file with the "
                                              f"tables {', '.join(sorted(tables)[:5])})")
+    if create:
+        path.parent.mkdir(parents=True, exist_ok=True)
     url = f"sqlite:///{path.resolve()}"
     try:
         storage = optuna.storages.RDBStorage(url)
@@ -546,8 +548,7 @@ def _sampler(seed: int, n: int) -> Any:
     """TPE for trial ``n`` of a study of ``seed``: seeded from both (a resume asks the same)."""
     optuna = _optuna()
     return optuna.samplers.TPESampler(seed=(int(seed) * 1_000_003 + int(n)) % (2**32),
-                                      multivariate=True, n_startup_trials=STARTUP_TRIALS,
-                                      warn_independent_sampling=False)
+                                      multivariate=True, n_startup_trials=STARTUP_TRIALS)
 
 
 def distributions(controller: str) -> dict[str, Any]:

@@ -1,0 +1,155 @@
+"""``stewart-hil tune`` end to end on one local Ray (started once for this module), on a tiny
+problem: two rigs, three trials of PIDJSC on a very short motion (a cycle limit as a guard),
+the margins, the tuned file; the same call again runs nothing; more trials continue the study,
+a trial a kill left running first; and the margin check rejects a gain set known to be unstable
+at x2 (the shipped PIDJSC: kd at about 80 % of its sampled-loop limit) and accepts a safe one."""
+
+from __future__ import annotations
+
+import json
+from contextlib import ExitStack
+
+import pytest
+import yaml
+
+from stewart_hil.config import load_config
+from stewart_hil.study import tune
+from stewart_hil.study.campaign import ray_session
+from stewart_hil.study.store import Store
+
+pytest.importorskip("optuna")
+pytestmark = pytest.mark.ray
+
+#: one 4 Hz roll period with short ramps: about 500 cycles with the moves and the stop
+TINY_MOTION = """\
+trajectory:
+  description: "a tiny roll for the tuning tests"
+  sines:
+    - {dof: roll, amplitude: 0.5, frequency_hz: 4.0}
+  periods: 1
+  ramp_in_s: 0.1
+  ramp_out_s: 0.1
+  hold_start_s: 0.02
+  hold_end_s: 0.02
+"""
+#: the rig starts at home (no 5 cm move to the start), so a 0.1 s move is enough
+CFG_SETS = ["rig.initial_pose=[0, 0, 0, 0, 0, 0]"]
+RUN_SETS = ("run.move_to_start_s=0.1", "run.stop_ramp_s=0.1")
+MAX_CYCLES = 2000
+SHIPPED_PID = {"kp": 800.0, "ki": 10.0, "kd": 10.0, "integral_limit_n": 300.0,
+               "bandwidth_hz": 150.0}
+PAPER_PID = {"kp": 100.0, "ki": 10.0, "kd": 5.0, "integral_limit_n": 300.0,
+             "bandwidth_hz": 150.0}
+
+
+@pytest.fixture(scope="module")
+def local_ray():
+    with ray_session(cpus=2) as ray:
+        yield ray
+
+
+@pytest.fixture(scope="module")
+def motion(tmp_path_factory):
+    p = tmp_path_factory.mktemp("motion") / "tiny.yaml"
+    p.write_text(TINY_MOTION)
+    return str(p)
+
+
+@pytest.fixture(scope="module")
+def cfg():
+    # the study starts from the paper's PID gains (trial 0 is the configured gains)
+    return load_config(sets=CFG_SETS + [f"control.pid.{k}=[{v}, {v}, {v}, {v}, {v}, {v}]"
+                                        for k, v in (("kp", 100.0), ("kd", 5.0))])
+
+
+def _tune(cfg, out, motion, trials, candidates=3):
+    return tune.run_tune(cfg, out, controller="PIDJSC", rigs=2, trials=trials, seed=4,
+                         hw_cfg=tune.hardware_config(None, CFG_SETS), motions=[motion], max_cycles=MAX_CYCLES, sets=RUN_SETS,
+                         margins=tune.MarginSettings(candidates=candidates),
+                         command="pytest", echo=lambda line: None)
+
+
+def test_the_procedure_end_to_end_then_resume_and_continue(local_ray, cfg, motion, tmp_path):
+    out = tmp_path / "tune"
+    res = _tune(cfg, out, motion, 3)
+    assert (res.trials, res.ran_trials, res.interrupted) == (3, 3, False)
+    study = tune.open_study(out, "PIDJSC", create=False)
+    trials = tune.completed(study)
+    assert [t.number for t in trials] == [0, 1, 2]
+    assert trials[0].params == PAPER_PID                   # trial 0: the configured gains
+    rep = json.loads((out / "report.json").read_text())
+    assert [p["trial"] for p in rep["curve"]] == [0, 1, 2]
+    assert [p["value"] for p in rep["curve"]] == [t.value for t in trials]
+    assert all(b >= a for a, b in zip([p["best"] for p in rep["curve"]][1:],
+                                      [p["best"] for p in rep["curve"]]))
+    with Store(out) as st:
+        rows = st.rows()
+    trial_rows = [r for r in rows if r["tune_margin"] == "none"]
+    # each trial ran on both training rigs, with its own gains
+    assert {r["rig_index"] for r in trial_rows} == {0, 1}
+    assert len({r["overrides"] for r in trial_rows}) == len(trial_rows) // 2 >= 3
+    for t in trials:
+        costs = [tune.run_cost(r, max_cycles=MAX_CYCLES) for r in trial_rows
+                 if json.loads(r["overrides"])[len(RUN_SETS):] == list(tune.gain_sets("PIDJSC", t.params))]
+        assert len(costs) == 2 and t.value == pytest.approx(tune.trial_value(costs))
+    # the margins: checked best first until one passed, each on both rigs
+    checked = rep["margins"]
+    assert [m["trial"] for m in checked] == [t.number for t in tune.ranking(study)][:len(checked)]
+    assert res.accepted is not None and checked[-1]["accepted"]
+    assert all(not m["accepted"] for m in checked[:-1])
+    for name in tune.MARGINS:
+        assert checked[-1]["margins"][name]["passed"] is True
+        assert checked[-1]["margins"][name]["runs"] == 2
+        assert {r["tune_margin"] for r in rows} >= {name}
+    assert any(r["tune_margin"] == "delay_1_period" and "delay:syncs=1" in r["overrides"]
+               for r in rows)
+    # the tuned file: the law's keys only, the accepted gains exactly, its provenance
+    text = (out / "pidjsc.yaml").read_text()
+    tree = yaml.safe_load(text)
+    assert set(tree) == {"control"} and set(tree["control"]) == {"pid", "velocity_filter"}
+    loaded = load_config(out / "pidjsc.yaml")
+    for p in tune.SPACES["PIDJSC"]:
+        v = tune._get(loaded, p.key)
+        assert v == ([res.accepted["gains"][p.name]] * 6 if p.legs
+                     else res.accepted["gains"][p.name])
+    for what in ("seed: 4", "rigs: 2 training rigs", "trials: 3", "motions: tiny", "cost: ",
+                 "margins met: gains_x2, delay_1_period, rotor_inertia_x1.3, "
+                 "rotor_inertia_x0.7, hardware_2ms", "command: pytest", "date: ",
+                 "code version: "):
+        assert f"#   {what}" in text, what
+    assert "## The margins" in (out / "report.md").read_text() and (out / "curve.png").stat()
+
+    # the same call again: nothing new runs
+    again = _tune(cfg, out, motion, 3)
+    assert (again.trials, again.ran_trials, again.runs_ran) == (3, 0, 0)
+    assert again.accepted == res.accepted
+
+    # a kill left trial 3 RUNNING (asked, its runs not all done): one more trial is that one,
+    # with its parameters; the first three trials stay as they were
+    stale_number, stale = tune.next_trial(study, 4, tune.distributions("PIDJSC"))
+    more = _tune(cfg, out, motion, 4)
+    assert (more.trials, more.ran_trials) == (4, 1) and more.runs_ran >= 2
+    after = tune.completed(tune.open_study(out, "PIDJSC", create=False))
+    assert [t.number for t in after] == [0, 1, 2, 3] and stale_number == 3
+    assert after[3].params == stale
+    assert [(t.params, t.value) for t in after[:3]] == [(t.params, t.value) for t in trials]
+
+
+def test_the_margin_check_rejects_a_gain_set_unstable_at_x2_and_accepts_a_safe_one(
+        local_ray, cfg, motion, tmp_path):
+    out = tmp_path / "margins"
+    hw = tune.hardware_config(None, CFG_SETS)
+    st = tune.TuneSettings("PIDJSC", 4, 1, tune.tuning_motions(cfg, [motion]), sets=RUN_SETS,
+                           max_cycles=MAX_CYCLES)
+    with Store(out) as store, ExitStack() as stack:
+        train = tune.training_rigs(cfg, hw, 4, 1, out, store)
+        engine = tune._Engine(store, stack, None, None, dict(cfg["study"]))
+        shipped = tune.candidate_margins(st, train, SHIPPED_PID, cfg, engine, lambda line: None)
+        paper = tune.candidate_margins(st, train, PAPER_PID, cfg, engine, lambda line: None)
+    assert "skipped" not in shipped                     # it runs, unperturbed, to the end
+    x2 = shipped["margins"]["gains_x2"]
+    assert x2["passed"] is False and x2["runs"] == 1
+    assert "safe stop" in x2["failed"][0]               # kd 20: beyond the sampled-loop limit
+    assert shipped["accepted"] is False
+    assert paper["accepted"] is True
+    assert all(paper["margins"][n]["passed"] is True for n in tune.MARGINS)
