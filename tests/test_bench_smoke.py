@@ -75,6 +75,10 @@ BENCHES: list[Bench] = [
     Bench("campaign", 150, finite=(
         "runs_per_hour.*", "scaling", "overhead_fraction", "engine_overhead_fraction",
         "bare_s_per_run", "ray_s_per_run.*", "run_s_inside_worker.*")),
+    # issue 15: a local Ray and a tiny tuning (one rig, two trials, no margins)
+    Bench("tune", 150, finite=(
+        "trials_per_hour", "measure.s_per_trial", "measure.s_per_run",
+        "measure.run_s_effective", "budget.hours_trials", "budget.hours_with_margins")),
 ]
 
 #: scripts of tools/bench/ not (yet) in BENCHES
