@@ -113,6 +113,8 @@ def test_the_cost_of_a_run_and_of_a_trial():
     assert tune.run_cost(_row(0.05, "deg", 10.0)) == pytest.approx(0.05 / 0.1 + 10.0 / 50.0)
     assert tune.run_cost(_row(0.7, "mm", 50.0)) == pytest.approx(2.0)
     assert tune.run_cost(_row(0.7, "mm", None)) == pytest.approx(1.0)
+    # a run that finished, however badly, costs no more than a fault
+    assert tune.run_cost(_row(0.7, "mm", 1000.0)) == c.fail_cost
     for bad in (_row(status="fault", fault=1), _row(status="error"), _row(err=None),
                 _row(stop="cycle limit (500 cycles)"), _row(err=math.nan)):
         assert tune.run_cost(bad) == c.fail_cost

@@ -10,8 +10,8 @@ The procedure, the same for RJTSC, RJSC and PIDJSC:
   one period each, 0.5 s ramp in, 0.3 s ramp out, 0.05 s holds) with a 0.5 s move to the start
   (:data:`TUNE_SETS`): about 2 s a run here.
 - **The cost** of a run (:func:`run_cost`): max |error| of the commanded DOF / the paper's bound
-  (0.1 deg, 0.7 mm) + lambda x (leg force rms above 30 Hz) / F_ref (lambda 1, F_ref 50 N); a
-  run that faults or ends early costs 10. A trial's value is the 90th percentile over its runs
+  (0.1 deg, 0.7 mm) + lambda x (leg force rms above 30 Hz) / F_ref (lambda 1, F_ref 50 N), at
+  most 10; a run that faults or ends early costs 10. A trial's value is the 90th percentile over its runs
   (rigs x motions).
 - **The search** (:data:`SPACES`): Optuna's TPE sampler (multivariate, seeded per trial from the
   tuning seed and the trial number, so a resumed study asks what an uninterrupted one would),
@@ -424,7 +424,9 @@ def run_complete(row: dict[str, Any], max_cycles: int | None = None) -> bool:
 def run_cost(row: dict[str, Any], cost: CostSettings = CostSettings(),
              max_cycles: int | None = None) -> float:
     """One run's cost: max |error| of the commanded DOF / the paper's bound + lambda x force rms
-    above the cutoff / F_ref; ``fail_cost`` for a run that did not complete."""
+    above the cutoff / F_ref, at most ``fail_cost``; ``fail_cost`` for a run that did not
+    complete (so no run scores worse than a fault: a search never prefers gains that fault
+    early to gains that finish badly)."""
     if not run_complete(row, max_cycles):
         return cost.fail_cost
     bound = cost.rotation_deg if row.get("unit") == "deg" else cost.translation_mm
@@ -432,7 +434,7 @@ def run_cost(row: dict[str, Any], cost: CostSettings = CostSettings(),
     hf = row.get("fq_force_hf_rms_n")
     hf = float(hf) if hf is not None else 0.0
     c = err / bound + cost.force_weight * hf / cost.force_ref_n
-    return c if math.isfinite(c) else cost.fail_cost
+    return min(c, cost.fail_cost) if math.isfinite(c) else cost.fail_cost
 
 
 def trial_value(costs: Sequence[float], cost: CostSettings = CostSettings()) -> float:
