@@ -64,7 +64,8 @@ def cfg():
 
 def _tune(cfg, out, motion, trials, candidates=3):
     return tune.run_tune(cfg, out, controller="PIDJSC", rigs=2, trials=trials, seed=4,
-                         hw_cfg=tune.hardware_config(None, CFG_SETS), motions=[motion], max_cycles=MAX_CYCLES, sets=RUN_SETS,
+                         hw_cfg=tune.hardware_config(None, CFG_SETS), motions=[motion],
+                         max_cycles=MAX_CYCLES, sets=RUN_SETS,
                          margins=tune.MarginSettings(candidates=candidates),
                          command="pytest", echo=lambda line: None)
 
@@ -89,8 +90,9 @@ def test_the_procedure_end_to_end_then_resume_and_continue(local_ray, cfg, motio
     assert {r["rig_index"] for r in trial_rows} == {0, 1}
     assert len({r["overrides"] for r in trial_rows}) == len(trial_rows) // 2 >= 3
     for t in trials:
+        mine = list(tune.gain_sets("PIDJSC", t.params))
         costs = [tune.run_cost(r, max_cycles=MAX_CYCLES) for r in trial_rows
-                 if json.loads(r["overrides"])[len(RUN_SETS):] == list(tune.gain_sets("PIDJSC", t.params))]
+                 if json.loads(r["overrides"])[len(RUN_SETS):] == mine]
         assert len(costs) == 2 and t.value == pytest.approx(tune.trial_value(costs))
     # the margins: checked best first until one passed, each on both rigs
     checked = rep["margins"]

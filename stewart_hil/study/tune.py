@@ -11,8 +11,8 @@ The procedure, the same for RJTSC, RJSC and PIDJSC:
   (:data:`TUNE_SETS`): about 2 s a run here.
 - **The cost** of a run (:func:`run_cost`): max |error| of the commanded DOF / the paper's bound
   (0.1 deg, 0.7 mm) + lambda x (leg force rms above 30 Hz) / F_ref (lambda 1, F_ref 50 N), at
-  most 10; a run that faults or ends early costs 10. A trial's value is the 90th percentile over its runs
-  (rigs x motions).
+  most 10; a run that faults or ends early costs 10. A trial's value is the 90th percentile over
+  its runs (rigs x motions).
 - **The search** (:data:`SPACES`): Optuna's TPE sampler (multivariate, seeded per trial from the
   tuning seed and the trial number, so a resumed study asks what an uninterrupted one would),
   one value per gain for all six legs, log-uniform ranges. The first trial is the law's
@@ -31,7 +31,7 @@ The procedure, the same for RJTSC, RJSC and PIDJSC:
 resumable on another machine), ``DIR/campaign.sqlite`` the campaign store of every run. The same
 command again continues the study (``--trials`` is the total); a killed process loses at most the
 runs in flight (the trial in progress is left ``RUNNING`` and is evaluated again, with the same
-parameters, from its finished runs); Ctrl-C stops cleanly.
+parameters, from its finished runs); Ctrl-C stops cleanly. Details and reasons: docs/tuning.md.
 """
 
 from __future__ import annotations
@@ -671,12 +671,13 @@ def run_tune(cfg: "Config", out_dir: Path, *, controller: str, rigs: int, trials
                                 "%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
                             "code_version": code_version()})
         if "settings" not in study.user_attrs:
-            study.set_user_attr("settings", fp)
+            if not study.get_trials(deepcopy=False):
+                study.enqueue_trial(configured_gains(cfg, controller))
             study.set_user_attr("created", dt.datetime.now(dt.timezone.utc).isoformat(
                 timespec="seconds"))
             study.set_user_attr("command", command)
             study.set_user_attr("code_version", code_version())
-            study.enqueue_trial(configured_gains(cfg, controller))
+            study.set_user_attr("settings", fp)            # last: the study is set up
         train = training_rigs(cfg, hw_cfg, seed, rigs, out_dir, store)
         engine = _Engine(store, stack, address, cpus, dict(cfg["study"]))
         dists = distributions(controller)
@@ -702,12 +703,12 @@ def run_tune(cfg: "Config", out_dir: Path, *, controller: str, rigs: int, trials
         res.trials = len(completed(study))
         if not res.interrupted:
             verdicts = check_margins(study, st, train, cfg, engine, echo, stop)
-            res.interrupted = res.interrupted or stop.set
-            res.signal = res.signal or stop.signal
-            study.set_user_attr("margins", verdicts)
-            study.set_user_attr("margin_settings", {
-                **_jsonable(asdict(st.margins)),
-                "hardware_config_hash": config_hash(hw_cfg.to_dict())})
+            res.interrupted, res.signal = stop.set, stop.signal
+            if not stop.set:            # an interrupted check keeps the verdicts it had
+                study.set_user_attr("margins", verdicts)
+                study.set_user_attr("margin_settings", {
+                    **_jsonable(asdict(st.margins)),
+                    "hardware_config_hash": config_hash(hw_cfg.to_dict())})
         res.runs_ran = engine.ran
     rep = write_report(out_dir, command=command)
     res.report = rep
