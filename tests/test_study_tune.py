@@ -114,7 +114,8 @@ def test_the_procedure_end_to_end_then_resume_and_continue(local_ray, cfg, motio
         v = tune._get(loaded, p.key)
         assert v == ([res.accepted["gains"][p.name]] * 6 if p.legs
                      else res.accepted["gains"][p.name])
-    for what in ("seed: 4", "rigs: 2 training rigs", "trials: 3", "motions: tiny", "cost: ",
+    for what in ("seed: 4", "rigs: 2 training rigs", "trials: 3", "motions: tiny (a file)",
+                 "cost: ",
                  "margins met: gains_x2, delay_1_period, rotor_inertia_x1.3, "
                  "rotor_inertia_x0.7, hardware_2ms", "command: pytest", "date: ",
                  "code version: "):

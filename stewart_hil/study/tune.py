@@ -210,10 +210,12 @@ class MarginSettings:
 
 @dataclass(frozen=True)
 class Motion:
-    """A tuning motion: its label and the trajectory file's text."""
+    """A tuning motion: its label, the trajectory file's text, and whether it is a motion of
+    config/trajectories/ shortened with :data:`TUNE_TIMING` (else a file used as it is)."""
 
     label: str
     text: str
+    shortened: bool = False
 
 
 @dataclass(frozen=True)
@@ -234,8 +236,8 @@ class TuneSettings:
         it: they are checked after the trials, again on every call, with the settings given
         then (recorded with their verdicts)."""
         return {"controller": self.controller, "seed": self.seed, "rigs": self.rigs,
-                "motions": [[m.label, hashlib.sha256(m.text.encode()).hexdigest()[:16]]
-                            for m in self.motions],
+                "motions": [[m.label, hashlib.sha256(m.text.encode()).hexdigest()[:16],
+                             m.shortened] for m in self.motions],
                 "sets": list(self.sets), "max_cycles": self.max_cycles,
                 "cost": asdict(self.cost),
                 "space": [_jsonable(asdict(p)) for p in SPACES[self.controller]],
@@ -277,16 +279,16 @@ def tuning_motions(cfg: "Config", motions: Sequence[str] | None = None) -> tuple
         if path.suffix in (".yaml", ".yml") or "/" in m:
             if not path.is_file():
                 raise ConfigError("--motions", m, "no such trajectory file")
-            label, text = path.stem, path.read_text()
+            label, text, short = path.stem, path.read_text(), False
         elif (trajectory_dir(cfg) / f"{m}.yaml").is_file():
-            label, text = m, tuning_motion_text(m, cfg)
+            label, text, short = m, tuning_motion_text(m, cfg), True
         else:
             raise ConfigError("--motions", m, "not a name in config/trajectories/ nor a file")
         with tempfile.TemporaryDirectory() as td:
             f = Path(td) / f"{label}.yaml"
             f.write_text(text)
             prepare(load_trajectory(str(f), cfg), cfg, model)
-        out.append(Motion(label, text))
+        out.append(Motion(label, text, short))
     labels = [m.label for m in out]
     if len(set(labels)) != len(labels):
         raise ConfigError("--motions", ",".join(names), "two motions share a name")
@@ -919,13 +921,16 @@ def write_report(out_dir: Path, command: str = "") -> dict[str, Any]:
     yaml_path = Path(out_dir) / f"{law}.yaml"
     if accepted is not None:
         met = ", ".join(MARGINS)
+        short = "config/trajectories/, one period, 0.5/0.3 s ramps"
         prov = {
             "controller": controller, "seed": fp["seed"],
-            "rigs": f"{fp['rigs']} training rigs (draw indices 2^30 + 0..{fp['rigs'] - 1} of "
-                    f"seed {fp['seed']}, config/uncertainty.yaml)",
+            "rigs": f"{fp['rigs']} training rig{'s' if fp['rigs'] != 1 else ''} (draw "
+                    f"indices 2^30 + 0..{fp['rigs'] - 1} of seed {fp['seed']}, "
+                    f"config/uncertainty.yaml)",
             "trials": f"{len(trials)} (Optuna TPE, multivariate; trial {accepted['trial']} "
                       f"accepted)",
-            "motions": ", ".join(m[0] for m in fp["motions"]) + " (one period, short ramps)",
+            "motions": "; ".join(f"{m[0]} ({short if m[2] else 'a file'})"
+                                 for m in fp["motions"]),
             "cost": f"{accepted['value']:.4g} (p{fp['cost']['percentile']:g} over "
                     f"{fp['rigs'] * len(fp['motions'])} runs of max|e|/bound + "
                     f"{fp['cost']['force_weight']:g} x hf rms / {fp['cost']['force_ref_n']:g} N)",
