@@ -62,12 +62,12 @@ def cfg():
                                         for k, v in (("kp", 100.0), ("kd", 5.0))])
 
 
-def _tune(cfg, out, motion, trials, candidates=3):
+def _tune(cfg, out, motion, trials, candidates=3, command="pytest"):
     return tune.run_tune(cfg, out, controller="PIDJSC", rigs=2, trials=trials, seed=4,
                          hw_cfg=tune.hardware_config(None, CFG_SETS), motions=[motion],
                          max_cycles=MAX_CYCLES, sets=RUN_SETS,
                          margins=tune.MarginSettings(candidates=candidates),
-                         command="pytest", echo=lambda line: None)
+                         command=command, echo=lambda line: None)
 
 
 def test_the_procedure_end_to_end_then_resume_and_continue(local_ray, cfg, motion, tmp_path):
@@ -130,8 +130,14 @@ def test_the_procedure_end_to_end_then_resume_and_continue(local_ray, cfg, motio
     # a kill left trial 3 RUNNING (asked, its runs not all done): one more trial is that one,
     # with its parameters; the first three trials stay as they were
     stale_number, stale = tune.next_trial(study, 4, tune.distributions("PIDJSC"))
-    more = _tune(cfg, out, motion, 4)
+    more = _tune(cfg, out, motion, 4, command="pytest --trials 4")
     assert (more.trials, more.ran_trials) == (4, 1) and more.runs_ran >= 2
+    # the provenance names the call that continued the study, and the one that started it
+    text = (out / "pidjsc.yaml").read_text()
+    assert "#   trials: 4 " in text and "#   command: pytest --trials 4\n" in text
+    assert "#   first command: pytest (code " in text
+    assert [c["command"] for c in json.loads((out / "report.json").read_text())["calls"]] == [
+        "pytest", "pytest --trials 4"]
     after = tune.completed(tune.open_study(out, "PIDJSC", create=False))
     assert [t.number for t in after] == [0, 1, 2, 3] and stale_number == 3
     assert after[3].params == stale

@@ -680,6 +680,11 @@ def run_tune(cfg: "Config", out_dir: Path, *, controller: str, rigs: int, trials
             study.set_user_attr("command", command)
             study.set_user_attr("code_version", code_version())
             study.set_user_attr("settings", fp)            # last: the study is set up
+        # every call that ran or continued the study: the provenance names the last one
+        calls = list(study.user_attrs.get("calls") or [])
+        call = {"command": command, "code_version": code_version(), "trials": int(trials)}
+        if not calls or calls[-1] != call:
+            study.set_user_attr("calls", calls + [call])
         train = training_rigs(cfg, hw_cfg, seed, rigs, out_dir, store)
         engine = _Engine(store, stack, address, cpus, dict(cfg["study"]))
         dists = distributions(controller)
@@ -905,6 +910,7 @@ def write_report(out_dir: Path, command: str = "") -> dict[str, Any]:
         "controller": controller, "settings": fp,
         "created": study.user_attrs.get("created"), "command": study.user_attrs.get("command"),
         "code_version": study.user_attrs.get("code_version"),
+        "calls": study.user_attrs.get("calls") or [],
         "trials": len(trials),
         "curve": [{"trial": t.number, "value": v, "best": b}
                   for t, v, b in zip(trials, values, best)],
@@ -919,6 +925,8 @@ def write_report(out_dir: Path, command: str = "") -> dict[str, Any]:
     }
     law = LAW_FILES[controller]
     yaml_path = Path(out_dir) / f"{law}.yaml"
+    calls = _calls(rep)
+    first, last = calls[0], calls[-1]
     if accepted is not None:
         met = ", ".join(MARGINS)
         short = "config/trajectories/, one period, 0.5/0.3 s ramps"
@@ -935,10 +943,12 @@ def write_report(out_dir: Path, command: str = "") -> dict[str, Any]:
                     f"{fp['rigs'] * len(fp['motions'])} runs of max|e|/bound + "
                     f"{fp['cost']['force_weight']:g} x hf rms / {fp['cost']['force_ref_n']:g} N)",
             "margins met": met,
-            "command": study.user_attrs.get("command") or command or "-",
+            "command": last.get("command") or command or "-",
             "date": dt.date.today().isoformat(),
-            "code version": study.user_attrs.get("code_version"),
+            "code version": last.get("code_version"),
         }
+        if first.get("command") and first.get("command") != prov["command"]:
+            prov["first command"] = f"{first['command']} (code {first.get('code_version')})"
         text = tuned_yaml(controller, accepted["gains"], prov)
         yaml_path.write_text(text)
         rep["accepted"] = {"trial": accepted["trial"], "value": accepted["value"],
@@ -953,6 +963,16 @@ def write_report(out_dir: Path, command: str = "") -> dict[str, Any]:
     return rep
 
 
+def _calls(rep: dict[str, Any]) -> list[dict[str, Any]]:
+    """Every call that ran or continued the study, first to last (a store written before calls
+    were recorded has only its first command, which then leads the list)."""
+    calls = list(rep.get("calls") or [])
+    first = {"command": rep.get("command"), "code_version": rep.get("code_version")}
+    if not calls or calls[0].get("command") != first["command"]:
+        calls.insert(0, first)
+    return calls
+
+
 def markdown(rep: dict[str, Any]) -> str:
     """The tuning report as Markdown."""
     fp = rep["settings"]
@@ -962,7 +982,9 @@ def markdown(rep: dict[str, Any]) -> str:
              f"Seed {fp['seed']}, {fp['rigs']} training rigs x {len(fp['motions'])} motions "
              f"({', '.join(m[0] for m in fp['motions'])}), {rep['trials']} trials; started "
              f"{rep.get('created')}, code {rep.get('code_version')}.",
-             f"Command: `{rep.get('command') or '-'}`", "",
+             *(f"Command: `{k.get('command') or '-'}` (code {k.get('code_version')}"
+               + (f", up to {k['trials']} trials)" if k.get("trials") else ")")
+               for k in _calls(rep)), "",
              f"Cost of a run: max|error| / bound ({fp['cost']['rotation_deg']:g} deg, "
              f"{fp['cost']['translation_mm']:g} mm) + {fp['cost']['force_weight']:g} x force rms "
              f"above 30 Hz / {fp['cost']['force_ref_n']:g} N; {fp['cost']['fail_cost']:g} for a "
