@@ -258,7 +258,8 @@ def _setup_rig(p: argparse.ArgumentParser) -> None:
                    help="one drive on the single-cylinder friction rig")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--lockstep", dest="lockstep", action="store_true", default=None,
-                   help="the master waits for TPDOs: wall-clock watchdogs (drive.lockstep_timeout_s)")
+                   help="the master waits for TPDOs: wall-clock watchdogs "
+                        "(drive.lockstep_timeout_s)")
     g.add_argument("--real-time", dest="lockstep", action="store_false",
                    help="the master paces SYNC: SYNC watchdog in periods (default run.lockstep)")
 
