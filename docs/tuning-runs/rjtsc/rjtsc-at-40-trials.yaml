@@ -9,7 +9,7 @@
 #   motions: roll (config/trajectories/, one period, 0.5/0.3 s ramps); pitch (config/trajectories/, one period, 0.5/0.3 s ramps); yaw (config/trajectories/, one period, 0.5/0.3 s ramps); surge (config/trajectories/, one period, 0.5/0.3 s ramps); sway (config/trajectories/, one period, 0.5/0.3 s ramps); heave (config/trajectories/, one period, 0.5/0.3 s ramps)
 #   cost: 0.2832 (p90 over 24 runs of max|e|/bound + 1 x hf rms / 50 N)
 #   margins met: gains_x2, delay_1_period, rotor_inertia_x1.3, rotor_inertia_x0.7, hardware_2ms
-#   command: stewart-hil tune --controller RJTSC --rigs 4 --trials 40 --seed 1 --out /work/tuning/tune-rjtsc
+#   command: stewart-hil tune --controller RJTSC --rigs 4 --trials 40 --seed 1 --out runs/tune-rjtsc
 #   date: 2026-12-18
 #   code version: 389c387
 control:
