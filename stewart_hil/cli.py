@@ -339,6 +339,23 @@ def _setup_campaign(p: argparse.ArgumentParser) -> None:
                    help="run again the runs whose row has status error")
 
 
+def _check_study_options(args: argparse.Namespace, out_is: str) -> None:
+    """The options campaign and tune share: --seed, --out (``out_is`` names what it holds),
+    --cpus and --address; one line naming the option at fault."""
+    from stewart_hil.errors import ConfigError
+
+    if args.seed < 0:
+        raise ConfigError("--seed", str(args.seed), "must be >= 0")
+    if not args.out:
+        raise ConfigError("--out", "", f"required: {out_is}")
+    if args.cpus is not None and args.cpus < 1:
+        raise ConfigError("--cpus", str(args.cpus), "must be >= 1")
+    if args.cpus is not None and args.address:
+        raise ConfigError("--cpus", str(args.cpus), "applies to the local Ray only (each node "
+                                                    "of a cluster says its own: ray start "
+                                                    "--num-cpus)")
+
+
 def cmd_campaign(args: argparse.Namespace) -> int:
     """Every law over randomized rigs as Ray tasks (docs/study.md); or `campaign report DIR`."""
     from pathlib import Path
@@ -360,16 +377,7 @@ def cmd_campaign(args: argparse.Namespace) -> int:
         return 0
     if args.rigs is None or args.rigs < 1:
         raise ConfigError("--rigs", "", "required: a positive number of rigs")
-    if args.seed < 0:
-        raise ConfigError("--seed", str(args.seed), "must be >= 0")
-    if not args.out:
-        raise ConfigError("--out", "", "required: the campaign directory")
-    if args.cpus is not None and args.cpus < 1:
-        raise ConfigError("--cpus", str(args.cpus), "must be >= 1")
-    if args.cpus is not None and args.address:
-        raise ConfigError("--cpus", str(args.cpus), "applies to the local Ray only (each node "
-                                                    "of a cluster says its own: ray start "
-                                                    "--num-cpus)")
+    _check_study_options(args, "the campaign directory")
     from stewart_hil.study.variants import load_variants, parse_variant, select
 
     defined = (load_variants(args.variants) if args.variants else []) + \
@@ -448,18 +456,9 @@ def cmd_tune(args: argparse.Namespace) -> int:
     for opt, v in (("--rigs", args.rigs), ("--trials", args.trials)):
         if v is None or v < 1:
             raise ConfigError(opt, "" if v is None else str(v), "required: a positive number")
-    if args.seed < 0:
-        raise ConfigError("--seed", str(args.seed), "must be >= 0")
     if args.candidates < 1:
         raise ConfigError("--candidates", str(args.candidates), "must be >= 1")
-    if not args.out:
-        raise ConfigError("--out", "", "required: the tuning directory")
-    if args.cpus is not None and args.cpus < 1:
-        raise ConfigError("--cpus", str(args.cpus), "must be >= 1")
-    if args.cpus is not None and args.address:
-        raise ConfigError("--cpus", str(args.cpus), "applies to the local Ray only (each node "
-                                                    "of a cluster says its own: ray start "
-                                                    "--num-cpus)")
+    _check_study_options(args, "the tuning directory")
     require_rig()
     margins = tune.MarginSettings(candidates=args.candidates)
     hw_cfg = tune.hardware_config(args.config, args.set, margins.hardware)
