@@ -45,7 +45,7 @@ import warnings
 from contextlib import ExitStack
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Callable, Iterator, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Sequence
 
 import numpy as np
 
@@ -705,7 +705,7 @@ def run_tune(cfg: "Config", out_dir: Path, *, controller: str, rigs: int, trials
             study.tell(number, value)
             res.ran_trials += 1
             best = min(t.value for t in completed(study))
-            bar.advance(number, value, best)
+            _advance(bar, number, value, best)
         res.interrupted, res.signal = stop.set, stop.signal
         res.trials = len(completed(study))
         if not res.interrupted:
@@ -796,34 +796,17 @@ def next_trial(study: Any, seed: int, dists: dict[str, Any]) -> tuple[int, dict[
     return trial.number, dict(trial.params)
 
 
-class _TrialBar:
-    def __init__(self, prog: Any, task: Any) -> None:
-        self.prog, self.task = prog, task
-
-    def advance(self, number: int, value: float, best: float) -> None:
-        if self.prog is not None:
-            self.prog.update(self.task, advance=1, description=f"trials (last #{number} "
-                                                               f"{value:.3g}, best {best:.3g})")
-
-
 def _trial_bar(enabled: bool, total: int, done: int) -> Any:
-    """A rich progress bar over the trials with ETA (nothing when disabled)."""
-    from contextlib import contextmanager
+    """The campaign's progress bar (rich, with ETA; nothing when disabled) over the trials."""
+    from stewart_hil.study.campaign import _progress
 
-    @contextmanager
-    def bar() -> Iterator[_TrialBar]:
-        if not enabled:
-            yield _TrialBar(None, None)
-            return
-        from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
-                                   TimeElapsedColumn, TimeRemainingColumn)
+    return _progress(enabled, total, min(done, total), "trials")
 
-        with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                      TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn()) as prog:
-            task = prog.add_task("trials", total=total, completed=min(done, total))
-            yield _TrialBar(prog, task)
 
-    return bar()
+def _advance(bar: Any, number: int, value: float, best: float) -> None:
+    if bar.prog is not None:
+        bar.prog.update(bar.task, advance=1,
+                        description=f"trials (last #{number} {value:.3g}, best {best:.3g})")
 
 
 # ------------------------------------------------------------------------------------------------
