@@ -418,8 +418,9 @@ def _setup_tune(p: argparse.ArgumentParser) -> None:
                                                        "rigs and the sampler")
     p.add_argument("--motions", help="comma-separated tuning motions (default: the paper's six, "
                                      "shortened: docs/tuning.md)")
-    p.add_argument("--candidates", type=int, default=5,
-                   help="the best trials whose margins are checked, best first (default 5)")
+    p.add_argument("--candidates", type=int, default=None,
+                   help="the best trials whose margins are checked, best first, until one "
+                        "passes (default: every trial)")
     p.add_argument("--out", metavar="DIR", help="tuning directory (tune.sqlite, campaign.sqlite, "
                                                 "report, <law>.yaml)")
     p.add_argument("--address", help="an existing Ray cluster: auto or HOST:PORT (default: a "
@@ -456,7 +457,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
     for opt, v in (("--rigs", args.rigs), ("--trials", args.trials)):
         if v is None or v < 1:
             raise ConfigError(opt, "" if v is None else str(v), "required: a positive number")
-    if args.candidates < 1:
+    if args.candidates is not None and args.candidates < 1:
         raise ConfigError("--candidates", str(args.candidates), "must be >= 1")
     _check_study_options(args, "the tuning directory")
     require_rig()

@@ -2,7 +2,8 @@
 problem: two rigs, three trials of PIDJSC on a very short motion (a cycle limit as a guard),
 the margins, the tuned file; the same call again runs nothing; more trials continue the study,
 a trial a kill left running first; and the margin check rejects a gain set known to be unstable
-at x2 (the shipped PIDJSC: kd at about 80 % of its sampled-loop limit) and accepts a safe one."""
+at x2 (the shipped PIDJSC: kd at about 80 % of its sampled-loop limit, its later margins then
+not run) and accepts a safe one."""
 
 from __future__ import annotations
 
@@ -160,5 +161,7 @@ def test_the_margin_check_rejects_a_gain_set_unstable_at_x2_and_accepts_a_safe_o
     assert x2["passed"] is False and x2["runs"] == 1
     assert "safe stop" in x2["failed"][0]               # kd 20: beyond the sampled-loop limit
     assert shipped["accepted"] is False
+    # the first margin that fails rejects the candidate: the later ones are not run
+    assert all(shipped["margins"][n]["passed"] is None for n in tune.MARGINS[1:])
     assert paper["accepted"] is True
     assert all(paper["margins"][n]["passed"] is True for n in tune.MARGINS)

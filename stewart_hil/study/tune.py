@@ -19,8 +19,8 @@ The procedure, the same for RJTSC, RJSC and PIDJSC:
   configured gains (clipped into the ranges). Each trial's runs go through the campaign engine
   (:func:`stewart_hil.study.campaign.evaluate`): Ray tasks, rows in ``DIR/campaign.sqlite``.
 - **The margins** (:data:`MARGINS`, :func:`margin_specs`), checked on the training rigs for the
-  best trials in order of value (at most ``MarginSettings.candidates``) until one passes: the
-  feedback gains x2, one extra period of actuation delay (the master's torque RPDOs one SYNC
+  trials in order of value (every trial, or at most ``MarginSettings.candidates``) until one
+  passes, a candidate's margins in order until one fails: the feedback gains x2, one extra period of actuation delay (the master's torque RPDOs one SYNC
   late), the rotor inertia x1.3 and x0.7, and the 2 ms hardware profile. A run passes a margin
   when it completes without a fault and its cost stays within ``ratio`` x the unperturbed
   run's cost (or below ``floor``, the cost of reaching the paper's bound).
@@ -199,7 +199,8 @@ class CostSettings:
 class MarginSettings:
     """The stability margins (docs/tuning.md, "The margins")."""
 
-    candidates: int = 5                 # the best trials checked, best first, until one passes
+    candidates: int | None = None       # the best trials checked, best first, until one
+    #                                     passes (None: every trial; 0: none)
     ratio: float = 3.0                  # a perturbed run's cost <= ratio x the unperturbed one's
     floor: float = 1.0                  # ... or below this (the cost of reaching the bound)
     gain_factor: float = 2.0            # (a): 6 dB
@@ -729,11 +730,12 @@ def run_tune(cfg: "Config", out_dir: Path, *, controller: str, rigs: int, trials
 def check_margins(study: Any, st: TuneSettings, train: Sequence[TrainingRig], cfg: "Config",
                   engine: "_Engine", echo: Callable[[str], None] = print,
                   stop: Any = None) -> list[dict[str, Any]]:
-    """The margins of the best trials, best first, until one passes (at most ``candidates``);
-    runs what the store lacks. One entry per candidate (:func:`candidate_margins`) with its
-    trial number and value."""
+    """The margins of the best trials, best first, until one passes (at most ``candidates``,
+    every trial when None); runs what the store lacks. One entry per candidate
+    (:func:`candidate_margins`) with its trial number and value."""
     out: list[dict[str, Any]] = []
-    for t in ranking(study)[:st.margins.candidates]:
+    ranked = ranking(study)
+    for t in ranked if st.margins.candidates is None else ranked[:st.margins.candidates]:
         entry = {"trial": t.number, "value": t.value,
                  **candidate_margins(st, train, dict(t.params), cfg, engine, echo, stop,
                                      f"trial {t.number}")}
@@ -766,20 +768,23 @@ def candidate_margins(st: TuneSettings, train: Sequence[TrainingRig], gains: dic
         entry["skipped"] = "a training run of the gain set itself did not complete"
         return entry
     mspecs = margin_specs(st, train, gains, cfg)
-    echo(f"margins of {label}: {sum(len(v) for v in mspecs.values())} runs")
-    ev = engine([s for v in mspecs.values() for s in v])
-    if ev.interrupted:
-        if stop is not None:
-            stop.set, stop.signal = True, ev.signal
-        return entry
+    echo(f"margins of {label}: up to {sum(len(v) for v in mspecs.values())} runs")
     ok = True
-    for name in MARGINS:
+    for name in MARGINS:            # in order; the first that fails rejects: the rest unchecked
+        ev = engine(mspecs[name])
+        if ev.interrupted:
+            if stop is not None:
+                stop.set, stop.signal = True, ev.signal
+            return entry
         m = judge_margin(base_rows, [ev.rows.get(s.key) for s in mspecs[name]], st)
         entry["margins"][name] = _jsonable(asdict(m))
-        ok = ok and m.passed is True
+        if m.passed is not True:
+            ok = False
+            break
     entry["accepted"] = ok
     echo(f"  {label}: " + ", ".join(
-        f"{n} {'pass' if entry['margins'][n]['passed'] else 'FAIL'}" for n in MARGINS))
+        f"{n} {'pass' if entry['margins'][n]['passed'] else 'FAIL'}" for n in MARGINS
+        if entry["margins"][n]["passed"] is not None))
     return entry
 
 
@@ -956,6 +961,10 @@ def _calls(rep: dict[str, Any]) -> list[dict[str, Any]]:
     return calls
 
 
+def _candidates_text(n: int | None) -> str:
+    return "every trial" if n is None else f"at most {n}"
+
+
 def markdown(rep: dict[str, Any]) -> str:
     """The tuning report as Markdown."""
     fp = rep["settings"]
@@ -993,7 +1002,9 @@ def markdown(rep: dict[str, Any]) -> str:
             lines += ["", "**At a range edge** (a finding: the range may hold the law back): "
                       + "; ".join(best["edge_hits"]) + "."]
     lines += ["", "## The margins", "",
-              f"Each candidate (best first, at most {ms['candidates']}) on every training run: "
+              f"Each candidate (best first, {_candidates_text(ms.get('candidates'))}, until "
+              f"one passes; a candidate's margins in this order, the first that fails rejects "
+              f"it and the rest are not checked) on every training run: "
               f"no fault, the end of the motion, and a cost at most {ms['ratio']:g} x the "
               f"unperturbed run's (or below {ms['floor']:g}). The gains x2 (6 dB), one extra "
               f"period of actuation delay, the rotor inertia x1.3 and x0.7, the hardware "
