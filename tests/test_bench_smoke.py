@@ -75,6 +75,9 @@ BENCHES: list[Bench] = [
     Bench("campaign", 150, finite=(
         "runs_per_hour.*", "scaling", "overhead_fraction", "engine_overhead_fraction",
         "bare_s_per_run", "ray_s_per_run.*", "run_s_inside_worker.*")),
+    # a campaign worker's memory over runs (docs/study.md): four tiny runs in-process
+    Bench("worker_memory", 60, finite=("rss_growth_mb_per_run", "run_wall_s_median",
+                                       "rss_after_mb.*")),
     # issue 15: a local Ray and a tiny tuning (one rig, two trials, no margins)
     Bench("tune", 150, finite=(
         "trials_per_hour", "measure.s_per_trial", "measure.s_per_run",

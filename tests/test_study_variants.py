@@ -176,3 +176,24 @@ def test_variants_run_on_the_same_rigs_and_the_report_groups_by_them(tmp_path):
                  "--cpus", "2"] + [x for s in SHORT_SETS for x in ("--set", s)]) == 0
     data = json.loads((out / "report.json").read_text())
     assert data["runs"] == 8
+
+
+def test_the_verdicts_variants_file_loads_and_each_variant_is_a_valid_configuration():
+    # docs/results/variants.yaml is the held-out study's record (docs/results.md): every include
+    # (config/tuned/<law>.yaml) exists and every variant loads over the defaults
+    from pathlib import Path
+
+    from stewart_hil.study.variants import validate
+
+    path = Path(__file__).resolve().parents[1] / "docs" / "results" / "variants.yaml"
+    vs = load_variants(path)
+    names = {v.name for v in vs}
+    assert {"RJTSC-tuned", "RJSC-tuned", "PIDJSC-tuned", "RJTSC-tuned-no-adaptation",
+            "RJTSC-tuned-conservative", "RJTSC-tuned-no-nominal", "RJTSC-tuned-no-robust",
+            "RJTSC-tuned-load"} <= names
+    validate(vs, load_config())
+    # each tuned variant carries its own law's tuned gains
+    by = {v.name: v for v in vs}
+    assert any(o.startswith("control.pid.kp=") for o in by["PIDJSC-tuned"].overrides)
+    assert any(o.startswith("control.rjsc.kp=") for o in by["RJSC-tuned"].overrides)
+    assert "rig.load_step.at_s=6.0" in by["RJTSC-tuned-load"].overrides

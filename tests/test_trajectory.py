@@ -336,3 +336,24 @@ def test_hold_only_trajectory(cfg, tmp_path):
     m = load_trajectory(str(p), cfg)
     assert m.duration == pytest.approx(1.0)
     assert not m.window(np.linspace(0, 1, 11)).any()
+
+
+def test_the_same_motion_read_from_another_file_reuses_its_table(tmp_path):
+    # a campaign worker reads each run's motion from a file of its own: the table (which depends
+    # on the motion, the nominal model and the period only) is computed once per process
+    from stewart_hil.config import load_config
+    from stewart_hil.model import Model
+    from stewart_hil.trajectory import load_trajectory, tabulate
+
+    cfg = load_config()
+    text = ("trajectory:\n  sines:\n    - {dof: roll, amplitude: 0.5, frequency_hz: 2.0}\n"
+            "  periods: 1\n  ramp_in_s: 0.1\n  ramp_out_s: 0.1\n")
+    paths = [tmp_path / "a" / "m.yaml", tmp_path / "b" / "m.yaml"]
+    for p in paths:
+        p.parent.mkdir()
+        p.write_text(text)
+    m1, m2 = (load_trajectory(str(p), cfg) for p in paths)
+    assert m1.source != m2.source
+    model = Model.from_config(cfg)
+    t1 = tabulate(m1, model, cfg["run"]["period_s"])
+    assert tabulate(m2, model, cfg["run"]["period_s"]) is t1

@@ -3,9 +3,11 @@
 # training seed 1, draw indices 2^30 + i: no rig in common) next to the paper-gain laws already
 # in that store:
 #   stewart-hil campaign --rigs 100 --seed 2026 --out runs/study-100 --variants docs/results/variants.yaml
-# Paths are relative to this file. The tuned files must exist first (cp docs/tuning-runs/<law>/<law>.yaml
-# config/tuned/): on this commit only RJTSC has accepted gains (docs/tuning.md, "The tuning on this
-# commit"), so this file is the plan of the held-out study, not yet its record.
+# Paths are relative to this file; the tuned files are config/tuned/<law>.yaml (each a copy of
+# docs/tuning-runs/<law>/<law>.yaml). docs/results.md has the commands that ran on which rigs:
+#   --rigs 100 --controllers RJTSC-tuned,RJSC-tuned,PIDJSC-tuned             (the verdict)
+#   --rigs 30 --controllers RJTSC-tuned-no-adaptation,...-no-robust          (the ablations)
+#   --rigs 30 --controllers RJTSC-load,...,PIDJSC-tuned-load                 (the load change)
 RJTSC-tuned:
   controller: RJTSC
   include: ../../config/tuned/rjtsc.yaml
@@ -41,3 +43,37 @@ RJTSC-tuned-no-robust:
   include: ../../config/tuned/rjtsc.yaml
   set: [control.rjtsc.robust_term=false]
   note: (d) without the Lyapunov robust term u2
+# The load change: +100 kg (rig.load_step.mass_kg) at the platform's centre of mass at 6 s of rig
+# time (mid-motion on all six motions: the motion starts at about 2.3 s); the laws are not told.
+RJTSC-load:
+  controller: RJTSC
+  set: [rig.load_step.at_s=6.0]
+  note: the paper-gain RJTSC, +100 kg at 6 s
+RJTSC-tuned-load:
+  controller: RJTSC
+  include: ../../config/tuned/rjtsc.yaml
+  set: [rig.load_step.at_s=6.0]
+  note: tuned RJTSC, +100 kg at 6 s
+RJTSC-tuned-no-adaptation-load:
+  controller: RJTSC
+  include: ../../config/tuned/rjtsc.yaml
+  set:
+    - "control.friction.gamma1=[1e-9, 1e-9, 1e-9, 1e-9, 1e-9, 1e-9]"
+    - "control.friction.gamma2=[1e-9, 1e-9, 1e-9, 1e-9, 1e-9, 1e-9]"
+    - rig.load_step.at_s=6.0
+  note: (a) with the load change
+RJTSC-tuned-conservative-load:
+  controller: RJTSC
+  include: ../../config/tuned/rjtsc.yaml
+  set: [control.rjtsc.estimator=conservative, rig.load_step.at_s=6.0]
+  note: "(b) with the load change (the fast estimator's load-scheduled bounds against fixed ones)"
+RJSC-tuned-load:
+  controller: RJSC
+  include: ../../config/tuned/rjsc.yaml
+  set: [rig.load_step.at_s=6.0]
+  note: tuned RJSC, +100 kg at 6 s
+PIDJSC-tuned-load:
+  controller: PIDJSC
+  include: ../../config/tuned/pidjsc.yaml
+  set: [rig.load_step.at_s=6.0]
+  note: tuned PIDJSC, +100 kg at 6 s

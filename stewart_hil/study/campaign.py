@@ -22,6 +22,9 @@ per core) and stops it at the end; with one it joins that cluster (``auto``: the
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
+import gc
 import hashlib
 import json
 import os
@@ -229,6 +232,27 @@ def sweep_run_dirs(parent: Path | None = None) -> int:
     return n
 
 
+_LIBC: list[Any] = []
+
+
+def release_memory() -> None:
+    """Give a finished run's memory back: collect its reference cycles (a run's objects hold
+    their arrays in cycles that the generational collector reaches late) and return the freed
+    heap to the system (glibc's ``malloc_trim``; nothing elsewhere). Without it a long-lived
+    worker grew by 3-8 MB a run (heap fragmentation, docs/study.md "Memory of a long-lived
+    worker"); with it the worker's size is flat once the motion tables' cache is full."""
+    gc.collect()
+    if not _LIBC:
+        name = ctypes.util.find_library("c")
+        try:
+            lib = ctypes.CDLL(name) if name else None
+            _LIBC.append(lib if lib is not None and hasattr(lib, "malloc_trim") else None)
+        except OSError:
+            _LIBC.append(None)
+    if _LIBC[0] is not None:
+        _LIBC[0].malloc_trim(0)
+
+
 def execute(spec: RunSpec, keep_dir: str | None = None) -> dict[str, Any]:
     """Run ``spec`` (a lockstep ``stewart-hil sim`` run) and return its row; never raises for
     what the run does (a fault or an exception is a row with status ``fault``/``error`` and its
@@ -281,6 +305,7 @@ def execute(spec: RunSpec, keep_dir: str | None = None) -> dict[str, Any]:
         row["reason"] = _one_line(f"{type(exc).__name__}: {exc}")
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+        release_memory()
     row["wall_s"] = time.perf_counter() - t0
     return row
 

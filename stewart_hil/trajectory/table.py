@@ -97,7 +97,9 @@ def tabulate(motion: Motion, model: Model, period: float, *, name: str | None = 
 
     if not isinstance(motion, SineMotion):
         return compute_table(motion, model, period, name=name)
-    key = (repr(motion), _model_key(model), float(period), name)
+    # the key leaves out where the motion was read from (a campaign's worker reads each run's
+    # motion from a file of its own: the same motion, another path)
+    key = (repr(dataclasses.replace(motion, source="")), _model_key(model), float(period), name)
     hit = _CACHE.get(key)
     if hit is not None:
         _CACHE.move_to_end(key)

@@ -1,0 +1,77 @@
+"""The verdict's guard (issue 15, docs/results.md "Which term does the work"): on a small
+population (two drawn rigs that are neither training nor held-out rigs, two shortened motions),
+each term of the tuned RJTSC (config/tuned/rjtsc.yaml) that the verdict credits must show its
+effect when it is switched off, so that a change that silently removes one (a term that no longer
+reaches the force, an adaptation law that stops adapting, a nominal model that is not evaluated)
+fails here. Lockstep runs in this process: the same numbers on a loaded machine.
+
+The margins are far from the effects measured on the 100 held-out rigs (docs/results.md): without
+the nominal dynamics the error grows 20-150x there, without the adaptation 2-6x, without the
+robust term 1.2-20x."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from stewart_hil.config import load_config
+from stewart_hil.study import tune
+from stewart_hil.study.campaign import RunSpec, execute
+from stewart_hil.study.uncertainty import rig_config_text
+from stewart_hil.study.variants import file_overrides
+
+pytestmark = pytest.mark.slow
+
+TUNED = Path(__file__).resolve().parents[1] / "config" / "tuned" / "rjtsc.yaml"
+#: a test seed: neither the tuning's training seed 1 (draw indices 2^30 + i) nor the held-out
+#: study's 2026
+SEED, RIGS, MOTIONS = 11, (0, 1), ("roll", "heave")
+_TINY = ["1e-9"] * 6
+ABLATIONS = {
+    "tuned": (),
+    "no-adaptation": (f"control.friction.gamma1=[{', '.join(_TINY)}]",
+                      f"control.friction.gamma2=[{', '.join(_TINY)}]"),
+    "no-nominal": ("control.rjtsc.nominal_dynamics=false",),
+    "no-robust": ("control.rjtsc.robust_term=false",),
+}
+
+
+@pytest.fixture(scope="module")
+def errors() -> dict[str, np.ndarray]:
+    """max |error| of every (rig, motion), per ablation, in one order."""
+    cfg = load_config()
+    tuned = tuple(file_overrides(TUNED))
+    motions = tune.tuning_motions(cfg, list(MOTIONS))
+    out: dict[str, list[float]] = {k: [] for k in ABLATIONS}
+    for i in RIGS:
+        text = rig_config_text(cfg, SEED, i, f"guard rig {i} of seed {SEED}")
+        for m in motions:
+            for name, sets in ABLATIONS.items():
+                row = execute(RunSpec(rig_index=i, config_text=text, controller="RJTSC",
+                                      motion=m.label, motion_source=f"{m.label}.yaml",
+                                      motion_text=m.text,
+                                      overrides=tune.TUNE_SETS + tuned + sets))
+                assert row["status"] == "ok", (name, i, m.label, row.get("reason"))
+                out[name].append(float(row["max_abs_error"]))
+    return {k: np.asarray(v) for k, v in out.items()}
+
+
+def test_the_tuned_law_is_within_the_papers_bound_here(errors):
+    # roll in deg (0.1), heave in mm (0.7): the shortened motions, every rig
+    bound = np.array([0.1, 0.7] * len(RIGS))
+    assert np.all(errors["tuned"] < bound)
+
+
+def test_without_the_nominal_dynamics_the_error_grows_at_least_fivefold(errors):
+    assert np.all(errors["no-nominal"] > 5.0 * errors["tuned"])
+
+
+def test_without_the_adaptation_the_error_grows_at_least_half_again(errors):
+    assert np.all(errors["no-adaptation"] > 1.5 * errors["tuned"])
+
+
+def test_without_the_robust_term_the_error_grows(errors):
+    assert np.all(errors["no-robust"] > 1.1 * errors["tuned"])
+    assert np.median(errors["no-robust"] / errors["tuned"]) > 1.5
