@@ -11,7 +11,7 @@
 #   margins met: gains_x2, delay_1_period, rotor_inertia_x1.3, rotor_inertia_x0.7, hardware_2ms
 #   command: stewart-hil tune --controller PIDJSC --rigs 4 --trials 60 --seed 1 --out runs/tune-pidjsc
 #   date: 2026-12-24
-#   code version: be6858e-dirty
+#   code version: 607a021
 #   first command: stewart-hil tune --controller PIDJSC --rigs 4 --trials 40 --seed 1 --out runs/tune-pidjsc (code bf81b24)
 control:
   pid:

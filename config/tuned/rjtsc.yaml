@@ -10,8 +10,8 @@
 #   cost: 0.2738 (p90 over 24 runs of max|e|/bound + 1 x hf rms / 50 N)
 #   margins met: gains_x2, delay_1_period, rotor_inertia_x1.3, rotor_inertia_x0.7, hardware_2ms
 #   command: stewart-hil tune --controller RJTSC --rigs 4 --trials 60 --seed 1 --out runs/tune-rjtsc
-#   date: 2026-12-18
-#   code version: 815b271
+#   date: 2026-12-24
+#   code version: 607a021
 #   first command: stewart-hil tune --controller RJTSC --rigs 4 --trials 40 --seed 1 --out runs/tune-rjtsc (code 389c387)
 control:
   rjtsc:
