@@ -34,6 +34,10 @@ each as subprocesses exactly as a user starts them:
   (``--only two_process_monitor`` runs both). ``monitor_process_cpu_us_per_cycle`` and
   ``mcap_writer_process_cpu_us_per_cycle``: the master's two helper processes (the live view,
   run.mcap's writer), which every real run has; ``monitor_client``: what the client received.
+  The live view's goals are judged on ``--pairs`` (3) interleaved pairs (without, with; then with,
+  without; ...): ``monitor_pairs`` has each pair's lateness p99 ratio and CPU deltas and their
+  medians, which the verdict judges (a single pair's ratio moved by more than 10 % with the load
+  of this shared machine alone); ``two_process`` and ``two_process_monitor`` are the first pair.
 
 A run ends early when the loop safe-stops (``stop_reason``, ``safe_stop``); the figures then
 cover the cycles it ran (``cycles``). The figures come from each run's own ``run.json``
@@ -62,6 +66,7 @@ import json
 import math
 import os
 import signal
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -469,11 +474,17 @@ def main() -> int:
                          "run.realtime.sched_fifo_priority itself); default: normal")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="extra configuration override for both processes")
+    ap.add_argument("--pairs", type=int, default=3,
+                    help="interleaved pairs of two_process without and with the monitor whose "
+                         "median ratio the live view's goals judge (default 3)")
     ap.add_argument("--smoke", action="store_true",
                     help="2 s per case: the code paths, not judged")
     args = ap.parse_args()
     if args.smoke:
         args.seconds = 2.0
+        args.pairs = 1
+    if args.pairs < 1:
+        ap.error("--pairs must be >= 1")
     cfg = load_config(sets=args.set)
     period = float(cfg["run"]["period_s"])
     cycles = int(round(args.seconds / period))
@@ -519,35 +530,78 @@ def main() -> int:
                 preexec(None, args.master_fifo))
             result["inprocess"]["interface"] = "inprocess (stewart_hil.transport.inproc)"
             result["inprocess"]["master_process"] = {"sched_fifo": args.master_fifo}
-        if args.only in (None, "two_process", "two_process_monitor"):
+        def two_case(k: int) -> dict[str, Any]:
             a, b = free_ports(2)
             rig_cmd = [str(EXE), "rig", "--interface", INTERFACE,
                        "--channel", f"127.0.0.1:{b}>127.0.0.1:{a}", *sets]
+            name = "two_process" if k == 0 else f"two_process-{k}"
             master_cmd = [str(EXE), "run", *common, "--interface", INTERFACE,
                           "--channel", f"127.0.0.1:{a}>127.0.0.1:{b}",
-                          "--out", str(out / "two_process")]
-            r = run_case("two_process", master_cmd, out, args.seconds, period, rig_cmd,
+                          "--out", str(out / name)]
+            r = run_case(name, master_cmd, out, args.seconds, period, rig_cmd,
                          preexec(rig_cpu, rig_fifo), timeout,
                          preexec(None, args.master_fifo))
             r["interface"] = INTERFACE
-            r["interface_ping_pong_us"] = ping_pong_us(200 if args.smoke else 2000)
-            r["interface_why"] = INTERFACE_WHY
+            if k == 0:
+                r["interface_ping_pong_us"] = ping_pong_us(200 if args.smoke else 2000)
+                r["interface_why"] = INTERFACE_WHY
             r["rig_process"] = {"cpu_affinity": rig_cpu, "sched_fifo": rig_fifo,
                                 "note": result_note}
             r["master_process"] = {"sched_fifo": args.master_fifo}
-            result["two_process"] = r
-        if args.only in (None, "two_process_monitor"):
-            result["two_process_monitor"] = monitor_case(
-                out, args.seconds, period, sets, common, rig_cpu, rig_fifo, timeout,
-                args.master_fifo)
+            return r
+
+        with_monitor = args.only in (None, "two_process_monitor")
+        if args.only in (None, "two_process", "two_process_monitor"):
+            # the monitor's cost is judged on --pairs interleaved pairs (off/on, then on/off,
+            # ...): drift of a shared machine's load then falls on both sides alike
+            offs: list[dict[str, Any]] = []
+            ons: list[dict[str, Any]] = []
+            for k in range(args.pairs if with_monitor else 1):
+                for side in (("off", "on") if k % 2 == 0 else ("on", "off")):
+                    if side == "off":
+                        offs.append(two_case(k))
+                    elif with_monitor:
+                        ons.append(monitor_case(out, args.seconds, period, sets, common,
+                                                rig_cpu, rig_fifo, timeout, args.master_fifo,
+                                                k))
+            result["two_process"] = offs[0]
+            if ons:
+                result["two_process_monitor"] = ons[0]
+                result["monitor_pairs"] = monitor_pairs(offs, ons)
     result["verdict"] = verdict(result, args.smoke)
     print(json.dumps(result))
     return 0
 
 
+def monitor_pairs(offs: list[dict[str, Any]], ons: list[dict[str, Any]]) -> dict[str, Any]:
+    """Per interleaved pair (two_process without and with the monitor): the lateness p99 ratio
+    and the CPU deltas, and their medians (what the verdict judges)."""
+    def ratio(on: dict[str, Any], off: dict[str, Any]) -> float | None:
+        a, b = on.get("lateness_p99_us"), off.get("lateness_p99_us")
+        return round(a / b, 3) if a is not None and b else None
+
+    def delta(on: dict[str, Any], off: dict[str, Any], key: str) -> float | None:
+        a, b = on.get(key), off.get(key)
+        return round(a - b, 3) if a is not None and b is not None else None
+
+    def med(xs: list[float | None]) -> float | None:
+        ok = [x for x in xs if x is not None]
+        return round(float(statistics.median(ok)), 3) if ok else None
+
+    out: dict[str, Any] = {"pairs": len(ons), "order": "off/on, on/off, ... (interleaved)"}
+    out["lateness_p99_ratio"] = [ratio(b, a) for a, b in zip(offs, ons)]
+    out["lateness_p99_ratio_median"] = med(out["lateness_p99_ratio"])
+    for key in ("controller_cpu_us", "master_process_cpu_us_per_cycle"):
+        out[f"{key}_delta"] = [delta(b, a, key) for a, b in zip(offs, ons)]
+        out[f"{key}_delta_median"] = med(out[f"{key}_delta"])
+    out["lateness_p99_us_off"] = [a.get("lateness_p99_us") for a in offs]
+    out["lateness_p99_us_on"] = [b.get("lateness_p99_us") for b in ons]
+    return out
+
+
 def monitor_case(out: Path, seconds: float, period: float, sets: list[str], common: list[str],
                  rig_cpu: int | None, rig_fifo: int | None, timeout: float,
-                 master_fifo: int | None) -> dict[str, Any]:
+                 master_fifo: int | None, k: int = 0) -> dict[str, Any]:
     """two_process with ``--monitor 127.0.0.1:PORT`` and a Foxglove client connected and
     subscribed to every channel for the whole run (issue 16): what the live view costs the
     control process, against two_process of the same bench run."""
@@ -555,12 +609,13 @@ def monitor_case(out: Path, seconds: float, period: float, sets: list[str], comm
 
     a, b = free_ports(2)
     port = free_tcp_port()
+    name = "two_process_monitor" if k == 0 else f"two_process_monitor-{k}"
     rig_cmd = [str(EXE), "rig", "--interface", INTERFACE,
                "--channel", f"127.0.0.1:{b}>127.0.0.1:{a}", *sets]
     master_cmd = [str(EXE), "run", *common, "--interface", INTERFACE,
                   "--channel", f"127.0.0.1:{a}>127.0.0.1:{b}",
-                  "--out", str(out / "two_process_monitor"), "--monitor", f"127.0.0.1:{port}"]
-    r = run_case("two_process_monitor", master_cmd, out, seconds, period, rig_cmd,
+                  "--out", str(out / name), "--monitor", f"127.0.0.1:{port}"]
+    r = run_case(name, master_cmd, out, seconds, period, rig_cmd,
                  preexec(rig_cpu, rig_fifo), timeout, preexec(None, master_fifo),
                  client=MonitorClient(port, timeout))
     r["interface"] = INTERFACE
@@ -607,14 +662,14 @@ def verdict(result: dict[str, Any], smoke: bool) -> dict[str, Any]:
              two.get("master_process_cpu_us_per_cycle"), "<=", 300.0)
         goal("two_process.tpdo_latency_p99_us", two.get("tpdo_latency_p99_us"), "<=", 400.0)
     mon = result.get("two_process_monitor") or {}
-    if mon and two:
+    pairs = result.get("monitor_pairs") or {}
+    if mon and two and pairs:
+        # the medians over the interleaved pairs (one pair: that pair's figures)
         for key in ("controller_cpu_us", "master_process_cpu_us_per_cycle"):
-            a, b = mon.get(key), two.get(key)
-            delta = round(a - b, 3) if a is not None and b is not None else None
+            delta = pairs.get(f"{key}_delta_median")
             goal(f"two_process_monitor.{key}_delta_us", delta, "<=", 20.0,
                  None if delta is not None else "not measured in both cases", source="issue 16")
-        a, b = mon.get("lateness_p99_us"), two.get("lateness_p99_us")
-        ratio = round(a / b, 3) if a is not None and b else None
+        ratio = pairs.get("lateness_p99_ratio_median")
         goal("two_process_monitor.lateness_p99_ratio", ratio, "<=", 1.10,
              None if ratio is not None else "not measured in both cases", source="issue 16")
         got = (mon.get("monitor_client") or {}).get("total") or 0
