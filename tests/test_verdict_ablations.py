@@ -5,9 +5,10 @@ effect when it is switched off, so that a change that silently removes one (a te
 reaches the force, an adaptation law that stops adapting, a nominal model that is not evaluated)
 fails here. Lockstep runs in this process: the same numbers on a loaded machine.
 
-The margins are far from the effects measured on the 100 held-out rigs (docs/results.md): without
-the nominal dynamics the error grows 20-150x there, without the adaptation 2-6x, without the
-robust term 1.2-20x."""
+The thresholds are far inside the effects measured on the held-out rigs (docs/results.md, 20 rigs
+x the six full motions, paired median ratios per motion): without the nominal dynamics the error
+grows 41-101x, without the adaptation 5.3-12x, without the robust term 3.7-8.5x, each on every
+rig. The fast estimator in place of the conservative one is not credited (0.76-1.11 there)."""
 
 from __future__ import annotations
 
