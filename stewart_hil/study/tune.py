@@ -20,8 +20,9 @@ The procedure, the same for RJTSC, RJSC and PIDJSC:
   (:func:`stewart_hil.study.campaign.evaluate`): Ray tasks, rows in ``DIR/campaign.sqlite``.
 - **The margins** (:data:`MARGINS`, :func:`margin_specs`), checked on the training rigs for the
   trials in order of value (every trial, or at most ``MarginSettings.candidates``) until one
-  passes, a candidate's margins in order until one fails: the feedback gains x2, one extra period of actuation delay (the master's torque RPDOs one SYNC
-  late), the rotor inertia x1.3 and x0.7, and the 2 ms hardware profile. A run passes a margin
+  passes, a candidate's margins in order until one fails: the feedback gains x2, one extra
+  period of actuation delay (the master's torque RPDOs one SYNC late), the rotor inertia x1.3
+  and x0.7, and the 2 ms hardware profile. A run passes a margin
   when it completes without a fault and its cost stays within ``ratio`` x the unperturbed
   run's cost (or below ``floor``, the cost of reaching the paper's bound).
 - The accepted gains go to ``DIR/<law>.yaml`` (an includable configuration file with its
