@@ -114,6 +114,27 @@ def test_summary_statistics_bounds_and_paired_ratios():
     assert wide["cells"]["roll"]["RJTSC"]["within"]["rjtsc"] == pytest.approx(5 / 11)
 
 
+def test_an_interval_does_not_move_when_another_law_joins_the_store():
+    # every figure's bootstrap draws from a generator of its own (the seed and the figure's
+    # name): adding a variant's rows leaves the other figures' intervals as they were
+    cfg = _cfg()
+    rng = np.random.default_rng(3)
+    rows = []
+    for rig in range(40):
+        rows.append(_row(f"t{rig}", rig, "RJTSC", err=float(rng.uniform(0.01, 0.1)), fq=80.0))
+        rows.append(_row(f"p{rig}", rig, "PIDJSC", err=float(rng.uniform(0.01, 0.1)), fq=20.0))
+    before = summarize(rows, cfg)
+    more = rows + [_row(f"r{rig}", rig, "RJSC", err=float(rng.uniform(0.01, 0.1)), fq=50.0)
+                   for rig in range(40)]
+    after = summarize(more, cfg)
+    pair = "RJTSC/PIDJSC"
+    b, a = (r["paired"]["roll"]["max_abs_error"][pair] for r in (before, after))
+    assert (b["low"], b["high"]) == (a["low"], a["high"]) and b["low"] < b["high"]
+    cb, ca = (r["cells"]["roll"]["RJTSC"]["max_abs_error"] for r in (before, after))
+    assert cb["median_interval"] == ca["median_interval"]
+    assert cb["p90_interval"] == ca["p90_interval"]
+
+
 def test_write_report_files(tmp_path):
     cfg = _cfg()
     with Store(tmp_path) as st:

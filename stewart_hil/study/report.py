@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import math
+import zlib
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Sequence
 
@@ -89,6 +90,13 @@ def bootstrap_median(r: np.ndarray, resamples: int, confidence: float,
     return med, float(np.quantile(meds, a)), float(np.quantile(meds, 1.0 - a))
 
 
+def _rng(seed: int, *where: str) -> np.random.Generator:
+    """The bootstrap's generator of one figure (a cell's quantile, a pair's ratio): seeded from
+    the study's seed and the figure's name, so that an interval does not move when another law
+    or variant joins the store."""
+    return np.random.default_rng([seed, zlib.crc32("|".join(where).encode())])
+
+
 def label(row: dict[str, Any]) -> str:
     """What a row is reported under: its variant's name (a store made before variants existed
     has none: its law's)."""
@@ -105,7 +113,6 @@ def summarize(rows: list[dict[str, Any]], cfg: "Config",
     controllers = _order({label(r) for r in rows}, list(CONTROLLERS) + list(order))
     motions = _order({r["motion"] for r in rows}, MOTIONS)
     cells: dict[str, dict[str, Any]] = {}
-    cell_rng = np.random.default_rng(int(boot["seed"]) + 1)
     for m in motions:
         cells[m] = {}
         for c in controllers:
@@ -127,7 +134,8 @@ def summarize(rows: list[dict[str, Any]], cfg: "Config",
                                     and math.isfinite(r[col])], dtype=float)
                     for name, q in (("median", 0.5), ("p90", 0.9)):
                         cell[col][f"{name}_interval"] = list(bootstrap_quantile(
-                            a, q, int(boot["resamples"]), float(boot["confidence"]), cell_rng))
+                            a, q, int(boot["resamples"]), float(boot["confidence"]),
+                            _rng(int(boot["seed"]) + 1, m, c, col, name)))
             for name, b in bounds.items():
                 lim = bound_for(unit, b)
                 cell["within"][name] = None if lim is None else float(np.mean(
@@ -137,7 +145,6 @@ def summarize(rows: list[dict[str, Any]], cfg: "Config",
                                       and r.get("reason")})[:10]
             cells[m][c] = cell
     paired: dict[str, Any] = {}
-    rng = np.random.default_rng(int(boot["seed"]))
     for m in motions:
         paired[m] = {}
         for col, _ in PAIRED_FIGURES:
@@ -163,7 +170,8 @@ def summarize(rows: list[dict[str, Any]], cfg: "Config",
                         ratio = va / vb
                     fin = np.isfinite(ratio)
                     med, lo, hi = (bootstrap_median(ratio[fin], int(boot["resamples"]),
-                                                    float(boot["confidence"]), rng)
+                                                    float(boot["confidence"]),
+                                                    _rng(int(boot["seed"]), m, col, key))
                                    if fin.any() else (None, None, None))
                     win = float(np.mean(np.where(va < vb, 1.0, np.where(va == vb, 0.5, 0.0))))
                     paired[m][col][key] = {"rigs": len(pairs), "median": med, "low": lo,
