@@ -5,10 +5,10 @@ effect when it is switched off, so that a change that silently removes one (a te
 reaches the force, an adaptation law that stops adapting, a nominal model that is not evaluated)
 fails here. Lockstep runs in this process: the same numbers on a loaded machine.
 
-The thresholds are far inside the effects measured on the held-out rigs (docs/results.md, 20 rigs
-x the six full motions, paired median ratios per motion): without the nominal dynamics the error
-grows 41-101x, without the adaptation 5.3-12x, without the robust term 3.7-8.5x, each on every
-rig. The fast estimator in place of the conservative one is not credited (0.76-1.11 there)."""
+The thresholds are far inside the effects measured on the held-out rigs (docs/results.md, 100
+rigs x the six full motions, paired median ratios per motion): without the nominal dynamics the
+error grows 51-118x, without the robust term 9.6-18x, without the adaptation 4.9-9.1x, on 99-100 %
+of the rigs. The fast estimator in place of the conservative one is not credited (0.71-1.19)."""
 
 from __future__ import annotations
 

@@ -6,7 +6,7 @@
 # Paths are relative to this file; the tuned files are config/tuned/<law>.yaml (each a copy of
 # docs/tuning-runs/<law>/<law>.yaml). docs/results.md has the commands that ran on which rigs:
 #   --rigs 100 --controllers RJTSC-tuned,RJSC-tuned,PIDJSC-tuned             (the verdict)
-#   --rigs 20 --controllers RJTSC-tuned-no-adaptation,...-no-robust          (the ablations)
+#   --rigs 100 --controllers RJTSC-tuned-no-adaptation,...-no-robust         (the ablations)
 #   --rigs 20 --motions roll,surge,heave --controllers RJTSC-load,...,PIDJSC-tuned-load
 #                                                                            (the load change)
 RJTSC-tuned:
