@@ -161,7 +161,8 @@ def test_the_margin_check_rejects_a_gain_set_unstable_at_x2_and_accepts_a_safe_o
     assert x2["passed"] is False and x2["runs"] == 1
     assert "safe stop" in x2["failed"][0]               # kd 20: beyond the sampled-loop limit
     assert shipped["accepted"] is False
-    # the first margin that fails rejects the candidate: the later ones are not run
+    # the gains x2 stage rejects the candidate: the other margins are not run
+    assert tune.MARGIN_STAGES[0] == ("gains_x2",)
     assert all(shipped["margins"][n]["passed"] is None for n in tune.MARGINS[1:])
     assert paper["accepted"] is True
     assert all(paper["margins"][n]["passed"] is True for n in tune.MARGINS)

@@ -20,9 +20,9 @@ The procedure, the same for RJTSC, RJSC and PIDJSC:
   (:func:`stewart_hil.study.campaign.evaluate`): Ray tasks, rows in ``DIR/campaign.sqlite``.
 - **The margins** (:data:`MARGINS`, :func:`margin_specs`), checked on the training rigs for the
   trials in order of value (every trial, or at most ``MarginSettings.candidates``) until one
-  passes, a candidate's margins in order until one fails: the feedback gains x2, one extra
-  period of actuation delay (the master's torque RPDOs one SYNC late), the rotor inertia x1.3
-  and x0.7, and the 2 ms hardware profile. A run passes a margin
+  passes, a candidate's margins in two stages (:data:`MARGIN_STAGES`, the gains x2 first): the
+  feedback gains x2, one extra period of actuation delay (the master's torque RPDOs one SYNC
+  late), the rotor inertia x1.3 and x0.7, and the 2 ms hardware profile. A run passes a margin
   when it completes without a fault and its cost stays within ``ratio`` x the unperturbed
   run's cost (or below ``floor``, the cost of reaching the paper's bound).
 - The accepted gains go to ``DIR/<law>.yaml`` (an includable configuration file with its
@@ -76,6 +76,9 @@ SECTIONS = {"RJTSC": "rjtsc", "RJSC": "rjsc", "PIDJSC": "pid"}
 #: the margins, in the order they are checked and reported
 MARGINS = ("gains_x2", "delay_1_period", "rotor_inertia_x1.3", "rotor_inertia_x0.7",
            "hardware_2ms")
+#: the margins' stages: the gains x2 alone first (it rejects most candidates, at the cost of one
+#: trial's runs), then the other four in one batch (their runs spread over the cluster together)
+MARGIN_STAGES = (MARGINS[:1], MARGINS[1:])
 #: trials sampled at random before TPE models the history (Optuna's default)
 STARTUP_TRIALS = 10
 
@@ -771,16 +774,17 @@ def candidate_margins(st: TuneSettings, train: Sequence[TrainingRig], gains: dic
     mspecs = margin_specs(st, train, gains, cfg)
     echo(f"margins of {label}: up to {sum(len(v) for v in mspecs.values())} runs")
     ok = True
-    for name in MARGINS:            # in order; the first that fails rejects: the rest unchecked
-        ev = engine(mspecs[name])
+    for group in MARGIN_STAGES:     # a stage that fails rejects: the later stages are not run
+        ev = engine([s for name in group for s in mspecs[name]])   # a stage's runs at once
         if ev.interrupted:
             if stop is not None:
                 stop.set, stop.signal = True, ev.signal
             return entry
-        m = judge_margin(base_rows, [ev.rows.get(s.key) for s in mspecs[name]], st)
-        entry["margins"][name] = _jsonable(asdict(m))
-        if m.passed is not True:
-            ok = False
+        for name in group:
+            m = judge_margin(base_rows, [ev.rows.get(s.key) for s in mspecs[name]], st)
+            entry["margins"][name] = _jsonable(asdict(m))
+            ok = ok and m.passed is True
+        if not ok:
             break
     entry["accepted"] = ok
     echo(f"  {label}: " + ", ".join(
@@ -1004,8 +1008,8 @@ def markdown(rep: dict[str, Any]) -> str:
                       + "; ".join(best["edge_hits"]) + "."]
     lines += ["", "## The margins", "",
               f"Each candidate (best first, {_candidates_text(ms.get('candidates'))}, until "
-              f"one passes; a candidate's margins in this order, the first that fails rejects "
-              f"it and the rest are not checked) on every training run: "
+              f"one passes; a candidate's gains x2 first, the other margins only if it passes) "
+              f"on every training run: "
               f"no fault, the end of the motion, and a cost at most {ms['ratio']:g} x the "
               f"unperturbed run's (or below {ms['floor']:g}). The gains x2 (6 dB), one extra "
               f"period of actuation delay, the rotor inertia x1.3 and x0.7, the hardware "
