@@ -14,8 +14,9 @@ rows' ring and the CAN log's ring read-only (their memfds are passed to it) and,
    outgoing queue, bounded at ``run.monitor.queue`` samples: when more wait than that (a
    lockstep run much faster than real time, a stalled monitor), the oldest are dropped and
    counted (``samples_dropped``);
-4. publishes the queue's samples on every row channel, the 3-D scene once a second, and its
-   counts on ``/monitor``.
+4. publishes the queue's samples on every row channel, the 3-D scene once a second (and at once
+   when a client subscribes to ``/scene``, so a viewer that connects to a short run still gets
+   the platform's geometry; and once more at the end), and its counts on ``/monitor``.
 
 Each client then has the SDK's own bounded queue (``run.monitor.client_backlog`` messages; the
 SDK drops the oldest when a client is slower than that and does not report how many). So a slow
@@ -206,9 +207,16 @@ def main(spec_json: str) -> int:
 
         msgs = Messages(MonitorSettings.from_json(spec["settings"]), cols)
     ctx = foxglove.Context()
+    scene_wanted = [False]      # set by the SDK's thread when a client subscribes to /scene
+
+    class Listener(foxglove.ServerListener):
+        def on_subscribe(self, client: Any, channel: Any) -> None:
+            if channel.topic == SCENE.topic:
+                scene_wanted[0] = True
+
     try:
         server = foxglove.start_server(name=spec["title"], host=spec["host"], port=spec["port"],
-                                       context=ctx,
+                                       context=ctx, server_listener=Listener(),
                                        message_backlog_size=int(spec["client_backlog"]))
     except Exception as exc:  # noqa: BLE001 - one line for the run to refuse with
         text = " ".join(str(exc).split()) or type(exc).__name__
@@ -296,7 +304,8 @@ def main(spec_json: str) -> int:
             stats["samples_published"] += 1
             last_ns = ns
         now = time.monotonic()
-        if now - last_scene >= 1.0:
+        if now - last_scene >= 1.0 or scene_wanted[0] or done:
+            scene_wanted[0] = False
             ns = last_ns or time.time_ns()
             chans[SCENE.topic].log(msgs.scene(ns), log_time=ns)
             last_scene = now
