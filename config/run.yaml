@@ -2,7 +2,9 @@
 run:
   period_s: 0.00157            # paper section 4.2
   lockstep: false              # real-time pacing by default; --lockstep waits for TPDOs instead
-  spin_s: 0.0002               # sleep until this long before a deadline, then spin
+  spin_s: 0.0002               # the longest spin before a deadline (real time)
+  spin_adaptive: true          # spin only as long as this machine's wake-ups need (their measured
+                               # p99 oversleep + 10 us, at most spin_s); false: spin_s always
   tpdo_wait_fraction: 0.6      # real time: wait for the TPDOs of this SYNC up to this fraction of T
   late_fraction: 0.5           # a SYNC later than this fraction of the period is "late"
   realtime:

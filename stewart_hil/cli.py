@@ -8,6 +8,7 @@ stderr and exit status 2 (1 for a fault during a run, as the run's handler decid
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from typing import Callable, Sequence
 
@@ -421,6 +422,12 @@ def _setup_tune(p: argparse.ArgumentParser) -> None:
     p.add_argument("--candidates", type=int, default=None,
                    help="the best trials whose margins are checked, best first, until one "
                         "passes (default: every trial)")
+    p.add_argument("--load-margin", type=float, default=0.0, metavar="KG",
+                   help="a sixth margin: +KG of payload in the middle of each training run, "
+                        "judged on its cost alone (default 0: off; docs/tuning.md)")
+    p.add_argument("--load-floor", type=float, default=5.0, metavar="COST",
+                   help="the load margin's highest accepted cost (default 5: five times the "
+                        "paper's bound)")
     p.add_argument("--out", metavar="DIR", help="tuning directory (tune.sqlite, campaign.sqlite, "
                                                 "report, <law>.yaml)")
     p.add_argument("--address", help="an existing Ray cluster: auto or HOST:PORT (default: a "
@@ -461,7 +468,12 @@ def cmd_tune(args: argparse.Namespace) -> int:
         raise ConfigError("--candidates", str(args.candidates), "must be >= 1")
     _check_study_options(args, "the tuning directory")
     require_rig()
-    margins = tune.MarginSettings(candidates=args.candidates)
+    if not (0.0 <= args.load_margin <= 1e4) or not math.isfinite(args.load_margin):
+        raise ConfigError("--load-margin", str(args.load_margin), "must be 0..10000 kg")
+    if not (args.load_floor > 0.0) or not math.isfinite(args.load_floor):
+        raise ConfigError("--load-floor", str(args.load_floor), "must be > 0")
+    margins = tune.MarginSettings(candidates=args.candidates, load_kg=args.load_margin,
+                                  load_floor=args.load_floor)
     hw_cfg = tune.hardware_config(args.config, args.set, margins.hardware)
     motions = [m.strip() for m in args.motions.split(",")] if args.motions else None
     command = "stewart-hil " + " ".join(shlex.quote(a) for a in sys.argv[1:]) \

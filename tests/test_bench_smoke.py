@@ -66,7 +66,8 @@ BENCHES: list[Bench] = [
         "compare_wall_s", "rss_growth_mb_per_hour", "close_s_per_hour")),
     Bench("loop", 150, finite=(
         "platform.lateness_p99_us", "inprocess.lateness_p99_us", "two_process.lateness_p99_us",
-        "two_process.tpdo_latency_p99_us", "two_process.interface_ping_pong_us.p50")),
+        "two_process.tpdo_latency_p99_us", "two_process.interface_ping_pong_us.p50",
+        "two_process.pacing.spun_us_per_cycle", "adaptive_spin.spun_us_per_cycle.delta")),
     Bench("estimator", 150, finite=(
         "fast_convergence_s", "initial_offset.fast_convergence_s",
         "load_change.details.*.true_fc_change_pct.*",

@@ -168,3 +168,32 @@ def test_pacer_deadlines_do_not_drift():
     ks = np.rint((np.array(deadlines) - p.t0) / 0.001)
     np.testing.assert_allclose(np.array(deadlines), p.t0 + ks * 0.001, atol=1e-12)
     assert np.all(steps > 0)
+
+
+def test_pacer_spin_adapts_to_the_measured_oversleep():
+    """The spin covers the QUANTILE of the last WINDOW oversleeps plus GUARD, capped at
+    run.spin_s, and starts at the cap until EVERY wake-ups are measured."""
+    p = Pacer(period=0.001, spin=0.0002)
+    assert p.spin == 0.0002
+    rng = np.random.default_rng(3)
+    over = rng.uniform(0.0, 40e-6, p.WINDOW)
+    for k, o in enumerate(over):
+        p._oversleep(float(o))
+        assert p._due == ((k + 1) % p.EVERY == 0)     # estimated before the next sleep
+        if p._due:
+            p._estimate()
+        if k + 1 < p.EVERY:
+            assert p.spin == 0.0002
+    expect = np.sort(over)[int(p.WINDOW * p.QUANTILE / 100.0)] + p.GUARD
+    assert p.spin == pytest.approx(expect, rel=1e-12)
+    assert p.spin < 0.0002
+    for _ in range(p.WINDOW):                  # a machine that oversleeps more than the cap
+        p._oversleep(1e-3)
+    p.wait()                                   # the due estimate comes first
+    assert p.spin == 0.0002 and not p._due
+    fixed = Pacer(period=0.001, spin=0.0002, adaptive=False)
+    fixed.start(delay=0.0)
+    for _ in range(3 * fixed.EVERY):
+        fixed.wait()
+    assert fixed.spin == 0.0002 and fixed._n == 0
+    assert 0.0 <= fixed.spun <= fixed.k * 0.001      # spun time is accounted, within the run

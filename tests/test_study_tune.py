@@ -166,3 +166,46 @@ def test_the_margin_check_rejects_a_gain_set_unstable_at_x2_and_accepts_a_safe_o
     assert all(shipped["margins"][n]["passed"] is None for n in tune.MARGINS[1:])
     assert paper["accepted"] is True
     assert all(paper["margins"][n]["passed"] is True for n in tune.MARGINS)
+
+
+def test_the_load_margin_steps_the_payload_mid_window_and_judges_the_cost_alone(
+        local_ray, cfg, motion, tmp_path):
+    """--load-margin KG: a sixth margin, +KG mid-window on every training run, judged on the
+    run's own cost against ``load_floor``; off by default (the five margins only)."""
+    from dataclasses import replace
+
+    out = tmp_path / "load"
+    hw = tune.hardware_config(None, CFG_SETS)
+    base = tune.TuneSettings("PIDJSC", 4, 1, tune.tuning_motions(cfg, [motion]), sets=RUN_SETS,
+                             max_cycles=MAX_CYCLES)
+    assert tune.margin_names(base.margins) == tune.MARGINS          # off unless asked
+    lax = replace(base, margins=tune.MarginSettings(load_kg=300.0, load_floor=1e3))
+    strict = replace(base, margins=tune.MarginSettings(load_kg=300.0, load_floor=1e-6))
+    with Store(out) as store, ExitStack() as stack:
+        train = tune.training_rigs(cfg, hw, 4, 1, out, store)
+        engine = tune._Engine(store, stack, None, None, dict(cfg["study"]))
+        ok = tune.candidate_margins(lax, train, PAPER_PID, cfg, engine, lambda line: None)
+        bad = tune.candidate_margins(strict, train, PAPER_PID, cfg, engine, lambda line: None)
+        rows = store.rows()
+    assert tune.margin_names(lax.margins) == tune.MARGINS + (tune.LOAD_MARGIN,)
+    assert ok["accepted"] is True and ok["margins"][tune.LOAD_MARGIN]["passed"] is True
+    load = bad["margins"][tune.LOAD_MARGIN]
+    assert bad["accepted"] is False and load["passed"] is False and load["runs"] == 1
+    assert "> 1e-06 with +300 kg (heave " in load["failed"][0], load["failed"]
+    dof, err, ratio = tune.worst_dof(
+        [r for r in rows if r["tune_margin"] == tune.LOAD_MARGIN][0])
+    assert dof == "heave" and ratio == pytest.approx(err / 0.7)
+    assert all(bad["margins"][n]["passed"] is True for n in tune.MARGINS)
+    # the step came inside the evaluated window: the loaded run tracks worse than its own
+    # unperturbed run; it was given at the window's middle (0.1 s move, 0.12 s to the window,
+    # half of the 0.25 s period)
+    own = [r for r in rows if r["tune_margin"] == "none"]
+    stepped = [r for r in rows if r["tune_margin"] == tune.LOAD_MARGIN]
+    assert len(own) == 1 and len(stepped) == 1
+    assert stepped[0]["e_heave_max"] > 3.0 * own[0]["e_heave_max"]
+    assert tune.pose_cost(stepped[0], max_cycles=MAX_CYCLES) > \
+        tune.pose_cost(own[0], max_cycles=MAX_CYCLES) >= \
+        tune.run_cost(own[0], max_cycles=MAX_CYCLES) - 1e-12
+    at = tune.load_step_at_s(base.motions[0], cfg, RUN_SETS)
+    assert at == pytest.approx(0.1 + 0.12 + 0.125, abs=0.002)
+    assert f"rig.load_step.at_s={at!r}" in stepped[0]["overrides"]

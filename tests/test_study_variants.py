@@ -197,3 +197,32 @@ def test_the_verdicts_variants_file_loads_and_each_variant_is_a_valid_configurat
     assert any(o.startswith("control.pid.kp=") for o in by["PIDJSC-tuned"].overrides)
     assert any(o.startswith("control.rjsc.kp=") for o in by["RJSC-tuned"].overrides)
     assert "rig.load_step.at_s=6.0" in by["RJTSC-tuned-load"].overrides
+
+
+def test_a_late_key_leaves_a_committed_store_keyed_as_it_was(monkeypatch):
+    """A key added after stores were committed (campaign.LATE_KEYS) is left out of the
+    fingerprint at its leave-out value: the store committed with the verdict keeps its hash;
+    a key with a specific leave-out value re-keys a run that sets it otherwise."""
+    import json
+    from pathlib import Path
+
+    from stewart_hil.study import campaign
+    from stewart_hil.study.store import Store
+
+    root = Path(__file__).resolve().parents[1]
+    with Store(root / "docs" / "results") as store:
+        committed = store.meta()["config_hash"]
+    a = load_config()
+    assert "spin_adaptive" in a["run"]
+    assert runs_hash(a) == committed
+    assert runs_hash(load_config(sets=["run.spin_adaptive=false"])) == committed
+    assert "spin_adaptive" not in campaign.runs_config(a)["run"]
+    # a feature key left out only at its "as before" value
+    tree = json.loads(json.dumps(a.to_dict()))
+    shipped = tree["control"]["pid"]["kd"]
+    monkeypatch.setitem(campaign.LATE_KEYS, "control.pid.kd", shipped)
+    assert "kd" not in campaign.without_late_keys(tree)["control"]["pid"]
+    assert "ki" in campaign.without_late_keys(tree)["control"]["pid"]
+    tree["control"]["pid"]["kd"] = [9.0] * 6
+    assert campaign.without_late_keys(tree)["control"]["pid"]["kd"] == [9.0] * 6
+    assert tree["control"]["pid"]["kd"] == [9.0] * 6           # the input is not changed

@@ -295,7 +295,8 @@ def run(cfg: "Config", opts: RunOptions, *, bus: "can.BusABC | None" = None,
             opts.lockstep_first_s, opts.lockstep_gap_s) if opts.lockstep else RealtimePacing(
             period, float(cfg["run"]["spin_s"]),
             (opts.tpdo_wait_fraction if opts.tpdo_wait_fraction is not None
-             else float(cfg["run"]["tpdo_wait_fraction"])) * period)
+             else float(cfg["run"]["tpdo_wait_fraction"])) * period,
+            adaptive=bool(cfg["run"]["spin_adaptive"]))
         # -- a few SYNCs with the drives disabled: every TPDO answers, the legs are measured --
         y0 = _pre_cycles(hw, opts)
         check_start_legs(cfg, y0)
@@ -980,6 +981,8 @@ def _summary(cfg: "Config", opts: RunOptions, hw: Any, controller: Any, stats: R
         # for them, so they have no row and no lateness)
         "skipped_deadlines": int(loop.pacing.skipped) if loop is not None else 0,
     }
+    if loop is not None and hasattr(loop.pacing, "report"):
+        timing["pacing"] = loop.pacing.report()     # real-time runs: the pacer's spin
     sync0 = loop.sync0 if loop is not None else 0
     syncs_in_loop = max(0, int(hw.cycle) - int(sync0)) if loop is not None else 0
     safety = {

@@ -14,16 +14,35 @@ from typing import Any
 
 
 class Pacer:
-    """Deadlines t0 + k T on ``time.perf_counter`` (monotonic): sleep until ``spin`` before the
+    """Deadlines t0 + k T on ``time.perf_counter`` (monotonic): sleep until a little before the
     deadline, then spin. Never accumulates drift; a deadline already missed by more than one
-    period is skipped (counted), so an overrun never causes a burst of back-to-back SYNCs."""
+    period is skipped (counted), so an overrun never causes a burst of back-to-back SYNCs.
 
-    def __init__(self, period: float, spin: float) -> None:
+    How long it spins adapts to this machine: it measures every wake-up's oversleep (how much
+    later than asked the sleep returned) and spins for the ``QUANTILE`` of the last ``WINDOW``
+    oversleeps plus ``GUARD``, never more than ``spin`` (``run.spin_s``), from ``spin`` until the
+    first ``EVERY`` wake-ups are measured. A fixed spin must be sized for the slowest machine and
+    burns that much CPU per cycle everywhere (200 us of 1,570 here); the oversleep this spin
+    covers is the machine's, measured where it runs. ``adaptive=False`` (``run.spin_adaptive``)
+    spins ``spin`` always."""
+
+    WINDOW = 1024           # oversleeps kept
+    EVERY = 128             # re-estimated every this many wake-ups
+    QUANTILE = 99.0         # percent of the wake-ups the spin covers
+    GUARD = 10e-6           # s, added to the quantile
+
+    def __init__(self, period: float, spin: float, adaptive: bool = True) -> None:
         self.period = period
-        self.spin = spin
+        self.spin_max = float(spin)
+        self.spin = float(spin)
+        self.adaptive = adaptive
         self.t0 = 0.0
         self.k = 0
         self.skipped = 0
+        self.spun = 0.0         # s spent spinning, over the run
+        self._over = [0.0] * self.WINDOW
+        self._n = 0
+        self._due = False       # a new estimate is due (made before the next sleep)
 
     def start(self, delay: float | None = None) -> None:
         self.t0 = time.perf_counter() + (self.period if delay is None else delay)
@@ -31,6 +50,8 @@ class Pacer:
 
     def wait(self) -> tuple[float, float]:
         """Block until the next deadline; returns (deadline, lateness in s) of this wake-up."""
+        if self._due:
+            self._estimate()    # here, with the period's slack ahead, not inside the spin
         deadline = self.t0 + self.k * self.period
         now = time.perf_counter()
         if now - deadline > self.period:
@@ -38,15 +59,34 @@ class Pacer:
             self.k += missed
             self.skipped += missed
             deadline = self.t0 + self.k * self.period
-        remaining = deadline - now - self.spin
-        if remaining > 0:
-            time.sleep(remaining)
+        wake = deadline - self.spin
+        if wake > now:
+            time.sleep(wake - now)
+            woke = time.perf_counter()
+            if self.adaptive:
+                self._oversleep(woke - wake)
+        else:
+            woke = now
         while True:
             now = time.perf_counter()
             if now >= deadline:
                 break
+        self.spun += now - woke
         self.k += 1
         return deadline, now - deadline
+
+    def _oversleep(self, over: float) -> None:
+        self._over[self._n % self.WINDOW] = over
+        self._n += 1
+        if self._n % self.EVERY == 0:
+            self._due = True
+
+    def _estimate(self) -> None:
+        """The spin from the oversleeps kept (a sort of at most WINDOW values: ~20 us)."""
+        self._due = False
+        window = sorted(self._over[:min(self._n, self.WINDOW)])
+        q = window[min(len(window) - 1, int(len(window) * self.QUANTILE / 100.0))]
+        self.spin = min(self.spin_max, max(0.0, q) + self.GUARD)
 
 
 class RealtimePacing:
@@ -58,13 +98,20 @@ class RealtimePacing:
     realtime = True
     defer_rows = True
 
-    def __init__(self, period: float, spin: float, tpdo_wait_s: float) -> None:
-        self.pacer = Pacer(period, spin)
+    def __init__(self, period: float, spin: float, tpdo_wait_s: float,
+                 adaptive: bool = True) -> None:
+        self.pacer = Pacer(period, spin, adaptive)
         self.tpdo_wait_s = float(tpdo_wait_s)
 
     @property
     def skipped(self) -> int:
         return self.pacer.skipped
+
+    def report(self) -> dict[str, Any]:
+        """The spin: the last adapted length and the mean time spun per cycle (us)."""
+        p = self.pacer
+        return {"spin_us": round(p.spin * 1e6, 3), "spin_max_us": round(p.spin_max * 1e6, 3),
+                "spun_us_per_cycle": round(p.spun / max(1, p.k) * 1e6, 3)}
 
     def start(self) -> None:
         self.pacer.start()

@@ -130,9 +130,38 @@ def code_version() -> str:
     return version
 
 
+#: a :data:`LATE_KEYS` value: the key is always left out
+ANY = object()
+#: keys added to the configuration after stores were committed, each with the value at which a
+#: store's fingerprint leaves it out (:data:`ANY`: always, a key that cannot change a lockstep
+#: run). So a committed store keeps its fingerprint when the configuration gains a key, and a
+#: run that sets the key away from that value is another configuration. Campaigns and tunings
+#: run lockstep: the real-time pacer's settings never change their rows.
+LATE_KEYS: dict[str, Any] = {
+    "run.spin_adaptive": ANY,           # the real-time pacer's spin (docs/runtime.md)
+}
+
+
+def without_late_keys(data: Any) -> Any:
+    """A configuration tree without the :data:`LATE_KEYS` at their leave-out value (a copy)."""
+    if not isinstance(data, dict):
+        return data
+    out = json.loads(json.dumps(data, default=str))
+    for key, value in LATE_KEYS.items():
+        *path, leaf = key.split(".")
+        node = out
+        for part in path:
+            node = node.get(part) if isinstance(node, dict) else None
+        if isinstance(node, dict) and leaf in node and (value is ANY or node[leaf] == value):
+            del node[leaf]
+    return out
+
+
 def config_hash(data: Any) -> str:
-    """sha256 of a configuration tree as canonical JSON (sorted keys)."""
-    return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()
+    """sha256 of a configuration tree as canonical JSON (sorted keys), without the
+    :data:`LATE_KEYS` at their leave-out value."""
+    return hashlib.sha256(json.dumps(without_late_keys(data), sort_keys=True,
+                                     default=str).encode()).hexdigest()
 
 
 #: sections that say how campaigns and tunings are run and reported, not what a run does: a
@@ -141,9 +170,9 @@ NOT_IN_RUNS = ("study", "tune")
 
 
 def runs_config(cfg: "Config") -> dict[str, Any]:
-    """The configuration without :data:`NOT_IN_RUNS`, as plain JSON data."""
-    return json.loads(json.dumps({k: v for k, v in cfg.to_dict().items()
-                                  if k not in NOT_IN_RUNS}, sort_keys=True, default=str))
+    """The configuration without :data:`NOT_IN_RUNS` (and the :data:`LATE_KEYS` at their
+    leave-out value), as plain JSON data."""
+    return without_late_keys({k: v for k, v in cfg.to_dict().items() if k not in NOT_IN_RUNS})
 
 
 def runs_hash(cfg: "Config") -> str:

@@ -24,7 +24,9 @@ The procedure, the same for RJTSC, RJSC and PIDJSC:
   feedback gains x2, one extra period of actuation delay (the master's torque RPDOs one SYNC
   late), the rotor inertia x1.3 and x0.7, and the 2 ms hardware profile. A run passes a margin
   when it completes without a fault and its cost stays within ``ratio`` x the unperturbed
-  run's cost (or below ``floor``, the cost of reaching the paper's bound).
+  run's cost (or below ``floor``, the cost of reaching the paper's bound). Opt-in, a sixth:
+  ``--load-margin KG`` (:data:`LOAD_MARGIN`), +KG of payload in the middle of each training run's
+  window, judged on that run's cost over the whole pose alone (at most ``load_floor``, 5).
 - The accepted gains go to ``DIR/<law>.yaml`` (an includable configuration file with its
   provenance), the report to ``DIR/report.md``/``report.json``/``curve.png``.
 
@@ -79,6 +81,9 @@ MARGINS = ("gains_x2", "delay_1_period", "rotor_inertia_x1.3", "rotor_inertia_x0
 #: the margins' stages: the gains x2 alone first (it rejects most candidates, at the cost of one
 #: trial's runs), then the other four in one batch (their runs spread over the cluster together)
 MARGIN_STAGES = (MARGINS[:1], MARGINS[1:])
+#: the load-change margin (opt-in: ``MarginSettings.load_kg`` > 0, ``--load-margin KG``): checked
+#: with the second stage, judged on an absolute cost (:func:`judge_load_margin`)
+LOAD_MARGIN = "load_step"
 #: trials sampled at random before TPE models the history (Optuna's default)
 STARTUP_TRIALS = 10
 
@@ -211,6 +216,19 @@ class MarginSettings:
     delay_syncs: int = 1                # (b): one extra period of actuation delay
     inertia_factors: tuple[float, ...] = (1.3, 0.7)     # (c): x the rig's drawn value
     hardware: str = HARDWARE_PROFILE    # (d): relative to the configuration directory
+    load_kg: float = 0.0                # (e): a payload step of this mass mid-window (0: off)
+    load_floor: float = 5.0             # (e): its run's cost at most this (x the paper's bound)
+
+
+def margin_names(ms: MarginSettings) -> tuple[str, ...]:
+    """The margins these settings check, in order: :data:`MARGINS`, and :data:`LOAD_MARGIN`
+    when ``load_kg`` > 0."""
+    return MARGINS + ((LOAD_MARGIN,) if ms.load_kg > 0 else ())
+
+
+def margin_names_of(ms: dict[str, Any]) -> tuple[str, ...]:
+    """:func:`margin_names` of settings stored as JSON (a report's ``margin_settings``)."""
+    return MARGINS + ((LOAD_MARGIN,) if float(ms.get("load_kg") or 0.0) > 0 else ())
 
 
 @dataclass(frozen=True)
@@ -396,9 +414,31 @@ def trial_specs(st: TuneSettings, rigs: Sequence[TrainingRig],
     return [_spec(st, r, m, g) for r in rigs for m in st.motions]
 
 
+def load_step_at_s(motion: Motion, cfg: "Config", sets: Sequence[str] = ()) -> float:
+    """The rig time (s) of the middle of a tuning motion's evaluated window: the move to the
+    start (``run.move_to_start_s`` with the tuning's ``sets``), then the motion's window middle.
+    The rig's clock also counts the few SYNCs before the table starts (pre-cycles, enabling:
+    about 10 here), so the step comes about 15 ms before the exact middle. Rounded to 1 ms."""
+    import yaml
+
+    from stewart_hil.trajectory.loader import parse_trajectory
+
+    move = float(cfg["run"]["move_to_start_s"])
+    for s in sets:                      # the tuning's own overrides (TUNE_SETS) win
+        key, _, value = s.partition("=")
+        if key.strip() == "run.move_to_start_s":
+            move = float(value)
+    m = parse_trajectory(yaml.safe_load(motion.text), motion.label, cfg)
+    period = float(cfg["run"]["period_s"])
+    t = np.arange(0.0, float(m.duration) + period, period)
+    w = t[m.window(t)]
+    mid = 0.5 * (float(w[0]) + float(w[-1])) if w.size else 0.5 * float(m.duration)
+    return round(move + mid, 3)
+
+
 def margin_specs(st: TuneSettings, rigs: Sequence[TrainingRig], gains: dict[str, float],
                  cfg: "Config") -> dict[str, list[RunSpec]]:
-    """The runs of each margin (:data:`MARGINS`), in the order of :func:`trial_specs`."""
+    """The runs of each margin (:func:`margin_names`), in the order of :func:`trial_specs`."""
     ms = st.margins
     g = gain_sets(st.controller, gains)
     out: dict[str, list[RunSpec]] = {}
@@ -416,6 +456,13 @@ def margin_specs(st: TuneSettings, rigs: Sequence[TrainingRig], gains: dict[str,
                      for r in rigs for m in st.motions]
     out["hardware_2ms"] = [_spec(st, r, m, g, text=r.hw_text, margin="hardware_2ms")
                            for r in rigs for m in st.motions]
+    if ms.load_kg > 0:
+        at = {m.label: load_step_at_s(m, cfg, st.sets) for m in st.motions}
+        out[LOAD_MARGIN] = [
+            _spec(st, r, m, g + (f"rig.load_step.at_s={_num(at[m.label])}",
+                                 f"rig.load_step.mass_kg={_num(ms.load_kg)}"),
+                  margin=LOAD_MARGIN)
+            for r in rigs for m in st.motions]
     return out
 
 
@@ -482,6 +529,69 @@ def judge_margin(base_rows: Sequence[dict[str, Any] | None],
     res.passed = not res.failed
     res.worst_ratio = float(max(ratios)) if ratios else None
     res.worst_cost = float(max(costs)) if costs else None
+    return res
+
+
+#: the pose's DOFs as a row holds their max |error| (``e_<dof>_max``: mm, deg)
+POSE_DOFS = (("surge", "mm"), ("sway", "mm"), ("heave", "mm"), ("roll", "deg"), ("pitch", "deg"),
+             ("yaw", "deg"))
+
+
+def worst_dof(row: dict[str, Any], cost: CostSettings = CostSettings()
+              ) -> tuple[str, float, float]:
+    """The DOF whose max |error| is the largest over its paper bound: (name, error in mm or deg,
+    error / bound); ("", 0, 0) for a row without pose errors."""
+    best = ("", 0.0, 0.0)
+    for dof, unit in POSE_DOFS:
+        v = row.get(f"e_{dof}_max")
+        if v is None:
+            continue
+        r = float(v) / (cost.rotation_deg if unit == "deg" else cost.translation_mm)
+        if r > best[2] or not math.isfinite(r):
+            best = (dof, float(v), r)
+    return best
+
+
+def pose_cost(row: dict[str, Any], cost: CostSettings = CostSettings(),
+              max_cycles: int | None = None) -> float:
+    """:func:`run_cost` over the whole pose: the largest max |error| of the six DOFs, each over
+    its paper bound (:func:`worst_dof`), + lambda x force rms above the cutoff / F_ref (a payload
+    step makes the platform sag in heave and tilt whatever DOF the motion commands); at most
+    ``fail_cost``, as a run's cost."""
+    if not run_complete(row, max_cycles):
+        return cost.fail_cost
+    worst = worst_dof(row, cost)[2]
+    hf = row.get("fq_force_hf_rms_n")
+    c = worst + cost.force_weight * (float(hf) if hf is not None else 0.0) / cost.force_ref_n
+    return min(c, cost.fail_cost) if math.isfinite(c) else cost.fail_cost
+
+
+def judge_load_margin(rows: Sequence[dict[str, Any] | None], st: TuneSettings) -> MarginResult:
+    """The load change: every run with the payload step completes and its cost over the whole
+    pose (:func:`pose_cost`) is at most ``load_floor``: an absolute criterion against the paper's
+    bounds, not against the run without the step (no law stays within a few times its own error
+    there: +100 kg is about 164 N of unmodelled gravity per leg). ``worst_ratio`` is the worst
+    cost over the floor: the report shows at which floor the candidate would pass."""
+    if any(r is None for r in rows):
+        return MarginResult(None)
+    res = MarginResult(True, runs=len(rows))
+    costs = []
+    floor = st.margins.load_floor
+    for r in rows:
+        assert r is not None
+        c = pose_cost(r, st.cost, st.max_cycles)
+        costs.append(c)
+        where = f"rig {r['rig_index']} {r['motion']}"
+        if not run_complete(r, st.max_cycles):
+            res.failed.append(f"{where}: {r.get('reason') or r.get('status')}")
+        elif c > floor:
+            dof, err, ratio = worst_dof(r, st.cost)
+            unit = dict(POSE_DOFS).get(dof, "")
+            res.failed.append(f"{where}: cost {c:.3g} > {floor:g} with +{st.margins.load_kg:g} "
+                              f"kg ({dof} {err:.3g} {unit}, {ratio:.3g}x its bound)")
+    res.passed = not res.failed
+    res.worst_cost = float(max(costs)) if costs else None
+    res.worst_ratio = res.worst_cost / floor if costs and floor > 0 else None
     return res
 
 
@@ -757,8 +867,9 @@ def candidate_margins(st: TuneSettings, train: Sequence[TrainingRig], gains: dic
     MarginResult as a dict}, "accepted"}`` (+ ``skipped`` when one of its own training runs did
     not complete: then nothing more is run and it is rejected). ``engine(specs)`` runs specs
     (an :class:`Evaluation` back)."""
+    names = margin_names(st.margins)
     entry: dict[str, Any] = {"gains": dict(gains),
-                             "margins": {n: asdict(MarginResult(None)) for n in MARGINS},
+                             "margins": {n: asdict(MarginResult(None)) for n in names},
                              "accepted": False}
     base = trial_specs(st, train, gains)
     ev = engine(base)
@@ -774,21 +885,24 @@ def candidate_margins(st: TuneSettings, train: Sequence[TrainingRig], gains: dic
     mspecs = margin_specs(st, train, gains, cfg)
     echo(f"margins of {label}: up to {sum(len(v) for v in mspecs.values())} runs")
     ok = True
-    for group in MARGIN_STAGES:     # a stage that fails rejects: the later stages are not run
+    stages = (MARGIN_STAGES[0], MARGIN_STAGES[1] + names[len(MARGINS):])
+    for group in stages:            # a stage that fails rejects: the later stages are not run
         ev = engine([s for name in group for s in mspecs[name]])   # a stage's runs at once
         if ev.interrupted:
             if stop is not None:
                 stop.set, stop.signal = True, ev.signal
             return entry
         for name in group:
-            m = judge_margin(base_rows, [ev.rows.get(s.key) for s in mspecs[name]], st)
+            got = [ev.rows.get(s.key) for s in mspecs[name]]
+            m = judge_load_margin(got, st) if name == LOAD_MARGIN else \
+                judge_margin(base_rows, got, st)
             entry["margins"][name] = _jsonable(asdict(m))
             ok = ok and m.passed is True
         if not ok:
             break
     entry["accepted"] = ok
     echo(f"  {label}: " + ", ".join(
-        f"{n} {'pass' if entry['margins'][n]['passed'] else 'FAIL'}" for n in MARGINS
+        f"{n} {'pass' if entry['margins'][n]['passed'] else 'FAIL'}" for n in names
         if entry["margins"][n]["passed"] is not None))
     return entry
 
@@ -921,7 +1035,7 @@ def write_report(out_dir: Path, command: str = "") -> dict[str, Any]:
     calls = _calls(rep)
     first, last = calls[0], calls[-1]
     if accepted is not None:
-        met = ", ".join(MARGINS)
+        met = ", ".join(margin_names_of(ms))
         short = "config/trajectories/, one period, 0.5/0.3 s ramps"
         prov = {
             "controller": controller, "seed": fp["seed"],
@@ -974,6 +1088,10 @@ def markdown(rep: dict[str, Any]) -> str:
     """The tuning report as Markdown."""
     fp = rep["settings"]
     ms = rep["margin_settings"]
+    names = margin_names_of(ms)
+    load_text = "" if LOAD_MARGIN not in names else (
+        f", and +{float(ms['load_kg']):g} kg of payload in the middle of the window (judged on "
+        f"its cost alone: at most {float(ms['load_floor']):g}; the ratio shown is over that)")
     c = rep["controller"]
     lines = [f"# Tuning report: {c}", "",
              f"Seed {fp['seed']}, {fp['rigs']} training rigs x {len(fp['motions'])} motions "
@@ -1013,12 +1131,12 @@ def markdown(rep: dict[str, Any]) -> str:
               f"no fault, the end of the motion, and a cost at most {ms['ratio']:g} x the "
               f"unperturbed run's (or below {ms['floor']:g}). The gains x2 (6 dB), one extra "
               f"period of actuation delay, the rotor inertia x1.3 and x0.7, the hardware "
-              f"profile (config/{ms['hardware']}). Worst cost ratio per margin.", "",
-              "| trial | value | " + " | ".join(MARGINS) + " | accepted |",
-              "|---|---|" + "---|" * len(MARGINS) + "---|"]
+              f"profile (config/{ms['hardware']}){load_text}. Worst cost ratio per margin.", "",
+              "| trial | value | " + " | ".join(names) + " | accepted |",
+              "|---|---|" + "---|" * len(names) + "---|"]
     for m in rep["margins"]:
         cells = []
-        for name in MARGINS:
+        for name in names:
             r = m["margins"].get(name) or {}
             p = r.get("passed")
             mark = "not checked" if p is None else ("pass" if p else "FAIL")
@@ -1027,7 +1145,7 @@ def markdown(rep: dict[str, Any]) -> str:
             cells.append(mark)
         lines.append(f"| {m['trial']} | {m['value']:.4g} | " + " | ".join(cells)
                      + f" | {'yes' if m.get('accepted') else 'no'} |")
-    fails = [(m["trial"], n, f) for m in rep["margins"] for n in MARGINS
+    fails = [(m["trial"], n, f) for m in rep["margins"] for n in names
              for f in (m["margins"].get(n) or {}).get("failed", [])[:3]]
     skipped = [(m["trial"], m["skipped"]) for m in rep["margins"] if m.get("skipped")]
     if fails or skipped:

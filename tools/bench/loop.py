@@ -38,6 +38,11 @@ each as subprocesses exactly as a user starts them:
   without; ...): ``monitor_pairs`` has each pair's lateness p99 ratio and CPU deltas and their
   medians, which the verdict judges (a single pair's ratio moved by more than 10 % with the load
   of this shared machine alone); ``two_process`` and ``two_process_monitor`` are the first pair.
+- ``two_process_fixed_spin``: two_process again, right after it, with the pacer's fixed spin
+  (``--set run.spin_adaptive=false``: ``run.spin_s`` before every deadline); ``adaptive_spin``
+  compares the two (time spun and master CPU per cycle, lateness p99). Informational, not
+  judged: a full run has it, ``--only two_process --fixed-spin`` too. ``pacing`` in each case
+  is the pacer's last spin and its mean time spun per cycle (``run.json`` ``timing.pacing``).
 
 A run ends early when the loop safe-stops (``stop_reason``, ``safe_stop``); the figures then
 cover the cycles it ran (``cycles``). The figures come from each run's own ``run.json``
@@ -257,6 +262,7 @@ def run_case(name: str, master_cmd: list[str], out: Path, seconds: float, period
         "cycles": n,
         "overruns": tm["overruns"],
         "skipped_deadlines": tm.get("skipped_deadlines"),
+        "pacing": tm.get("pacing"),
         "tpdo_latency_p50_us": tm["tpdo_latency_us"]["p50"],
         "tpdo_latency_p99_us": tm["tpdo_latency_us"]["p99"],
         "cycle_p99_us": tm["cycle_us"]["p99"],
@@ -418,7 +424,8 @@ p = Pacer(period, spin)
 p.start()
 for k in range(n):
     late[k] = p.wait()[1]
-print(json.dumps({"lateness_s": late, "skipped": p.skipped,
+print(json.dumps({"lateness_s": late, "skipped": p.skipped, "spin_us": p.spin * 1e6,
+                  "spun_us_per_cycle": p.spun / max(1, p.k) * 1e6,
                   "realtime": {k: v["applied"] for k, v in rt.items.items()}}))
 """
 
@@ -439,7 +446,9 @@ def platform_case(seconds: float, period: float, spin: float, late_limit: float
     return {"load_before": load, "cycles": int(lat.size), "late_cycles": n_late,
             "late_fraction": round(n_late / lat.size, 6), "lateness_p50_us": round(pc["p50"], 3),
             "lateness_p99_us": round(pc["p99"], 3), "lateness_max_us": round(pc["max"], 3),
-            "skipped_deadlines": d["skipped"], "realtime": d["realtime"]}
+            "skipped_deadlines": d["skipped"], "realtime": d["realtime"],
+            "pacing": {"spin_us": round(d["spin_us"], 3),
+                       "spun_us_per_cycle": round(d["spun_us_per_cycle"], 3)}}
 
 
 def preexec(cpu: int | None, fifo: int | None):  # -> callable for Popen, or None
@@ -477,6 +486,9 @@ def main() -> int:
     ap.add_argument("--pairs", type=int, default=3,
                     help="interleaved pairs of two_process without and with the monitor whose "
                          "median ratio the live view's goals judge (default 3)")
+    ap.add_argument("--fixed-spin", action="store_true",
+                    help="with --only two_process: also the case with the fixed spin "
+                         "(run.spin_adaptive=false) for reference (always in a full run)")
     ap.add_argument("--smoke", action="store_true",
                     help="2 s per case: the code paths, not judged")
     args = ap.parse_args()
@@ -530,14 +542,15 @@ def main() -> int:
                 preexec(None, args.master_fifo))
             result["inprocess"]["interface"] = "inprocess (stewart_hil.transport.inproc)"
             result["inprocess"]["master_process"] = {"sched_fifo": args.master_fifo}
-        def two_case(k: int) -> dict[str, Any]:
+        def two_case(k: int, name: str | None = None,
+                     extra: tuple[str, ...] = ()) -> dict[str, Any]:
             a, b = free_ports(2)
             rig_cmd = [str(EXE), "rig", "--interface", INTERFACE,
                        "--channel", f"127.0.0.1:{b}>127.0.0.1:{a}", *sets]
-            name = "two_process" if k == 0 else f"two_process-{k}"
+            name = name or ("two_process" if k == 0 else f"two_process-{k}")
             master_cmd = [str(EXE), "run", *common, "--interface", INTERFACE,
                           "--channel", f"127.0.0.1:{a}>127.0.0.1:{b}",
-                          "--out", str(out / name)]
+                          "--out", str(out / name), *extra]
             r = run_case(name, master_cmd, out, args.seconds, period, rig_cmd,
                          preexec(rig_cpu, rig_fifo), timeout,
                          preexec(None, args.master_fifo))
@@ -565,12 +578,39 @@ def main() -> int:
                                                 rig_cpu, rig_fifo, timeout, args.master_fifo,
                                                 k))
             result["two_process"] = offs[0]
+            if args.only is None or args.fixed_spin:
+                # the same case with the pacer's fixed spin (run.spin_adaptive=false), right after
+                # it: what the adaptive spin saves, measured in the same run
+                fixed = two_case(0, "two_process_fixed_spin",
+                                 ("--set", "run.spin_adaptive=false"))
+                result["two_process_fixed_spin"] = fixed
+                result["adaptive_spin"] = adaptive_spin(offs[0], fixed)
             if ons:
                 result["two_process_monitor"] = ons[0]
                 result["monitor_pairs"] = monitor_pairs(offs, ons)
     result["verdict"] = verdict(result, args.smoke)
     print(json.dumps(result))
     return 0
+
+
+def adaptive_spin(adaptive: dict[str, Any], fixed: dict[str, Any]) -> dict[str, Any]:
+    """two_process with the adaptive spin against the fixed one (run.spin_adaptive=false) of
+    the same bench run: CPU per cycle spun and of the master process, lateness p99."""
+    def get(r: dict[str, Any], *keys: str) -> Any:
+        for k in keys:
+            r = r.get(k) if isinstance(r, dict) else None
+        return r
+
+    out: dict[str, Any] = {}
+    for key, path in (("spun_us_per_cycle", ("pacing", "spun_us_per_cycle")),
+                      ("spin_us", ("pacing", "spin_us")),
+                      ("master_process_cpu_us_per_cycle", ("master_process_cpu_us_per_cycle",)),
+                      ("lateness_p99_us", ("lateness_p99_us",)),
+                      ("late_cycles", ("late_cycles",))):
+        a, f = get(adaptive, *path), get(fixed, *path)
+        out[key] = {"adaptive": a, "fixed": f,
+                    "delta": round(a - f, 3) if a is not None and f is not None else None}
+    return out
 
 
 def monitor_pairs(offs: list[dict[str, Any]], ons: list[dict[str, Any]]) -> dict[str, Any]:
