@@ -146,7 +146,7 @@ def without_late_keys(data: Any) -> Any:
     """A configuration tree without the :data:`LATE_KEYS` at their leave-out value (a copy)."""
     if not isinstance(data, dict):
         return data
-    out = json.loads(json.dumps(data, default=str))
+    out = json.loads(json.dumps(data, sort_keys=True, default=str))
     for key, value in LATE_KEYS.items():
         *path, leaf = key.split(".")
         node = out
