@@ -220,15 +220,11 @@ class MarginSettings:
     load_floor: float = 5.0             # (e): its run's cost at most this (x the paper's bound)
 
 
-def margin_names(ms: MarginSettings) -> tuple[str, ...]:
+def margin_names(ms: "MarginSettings | dict[str, Any]") -> tuple[str, ...]:
     """The margins these settings check, in order: :data:`MARGINS`, and :data:`LOAD_MARGIN`
-    when ``load_kg`` > 0."""
-    return MARGINS + ((LOAD_MARGIN,) if ms.load_kg > 0 else ())
-
-
-def margin_names_of(ms: dict[str, Any]) -> tuple[str, ...]:
-    """:func:`margin_names` of settings stored as JSON (a report's ``margin_settings``)."""
-    return MARGINS + ((LOAD_MARGIN,) if float(ms.get("load_kg") or 0.0) > 0 else ())
+    when ``load_kg`` > 0 (the settings, or as stored: a report's ``margin_settings``)."""
+    kg = ms.get("load_kg") if isinstance(ms, dict) else ms.load_kg
+    return MARGINS + ((LOAD_MARGIN,) if float(kg or 0.0) > 0 else ())
 
 
 @dataclass(frozen=True)
@@ -423,17 +419,13 @@ def load_step_at_s(motion: Motion, cfg: "Config", sets: Sequence[str] = ()) -> f
 
     from stewart_hil.trajectory.loader import parse_trajectory
 
-    move = float(cfg["run"]["move_to_start_s"])
-    for s in sets:                      # the tuning's own overrides (TUNE_SETS) win
-        key, _, value = s.partition("=")
-        if key.strip() == "run.move_to_start_s":
-            move = float(value)
-    m = parse_trajectory(yaml.safe_load(motion.text), motion.label, cfg)
-    period = float(cfg["run"]["period_s"])
+    run_cfg = cfg.with_overrides(sets) if sets else cfg   # the tuning's own (TUNE_SETS) win
+    m = parse_trajectory(yaml.safe_load(motion.text), motion.label, run_cfg)
+    period = float(run_cfg["run"]["period_s"])
     t = np.arange(0.0, float(m.duration) + period, period)
     w = t[m.window(t)]
     mid = 0.5 * (float(w[0]) + float(w[-1])) if w.size else 0.5 * float(m.duration)
-    return round(move + mid, 3)
+    return round(float(run_cfg["run"]["move_to_start_s"]) + mid, 3)
 
 
 def margin_specs(st: TuneSettings, rigs: Sequence[TrainingRig], gains: dict[str, float],
@@ -484,10 +476,15 @@ def run_cost(row: dict[str, Any], cost: CostSettings = CostSettings(),
     if not run_complete(row, max_cycles):
         return cost.fail_cost
     bound = cost.rotation_deg if row.get("unit") == "deg" else cost.translation_mm
-    err = float(row["max_abs_error"])
+    return _with_force(float(row["max_abs_error"]) / bound, row, cost)
+
+
+def _with_force(error_ratio: float, row: dict[str, Any], cost: CostSettings) -> float:
+    """An error over its bound + lambda x force rms above the cutoff / F_ref, at most
+    ``fail_cost`` (a non-finite sum is ``fail_cost``)."""
     hf = row.get("fq_force_hf_rms_n")
-    hf = float(hf) if hf is not None else 0.0
-    c = err / bound + cost.force_weight * hf / cost.force_ref_n
+    c = error_ratio + cost.force_weight * (float(hf) if hf is not None else 0.0) / \
+        cost.force_ref_n
     return min(c, cost.fail_cost) if math.isfinite(c) else cost.fail_cost
 
 
@@ -560,10 +557,7 @@ def pose_cost(row: dict[str, Any], cost: CostSettings = CostSettings(),
     ``fail_cost``, as a run's cost."""
     if not run_complete(row, max_cycles):
         return cost.fail_cost
-    worst = worst_dof(row, cost)[2]
-    hf = row.get("fq_force_hf_rms_n")
-    c = worst + cost.force_weight * (float(hf) if hf is not None else 0.0) / cost.force_ref_n
-    return min(c, cost.fail_cost) if math.isfinite(c) else cost.fail_cost
+    return _with_force(worst_dof(row, cost)[2], row, cost)
 
 
 def judge_load_margin(rows: Sequence[dict[str, Any] | None], st: TuneSettings) -> MarginResult:
@@ -1035,7 +1029,7 @@ def write_report(out_dir: Path, command: str = "") -> dict[str, Any]:
     calls = _calls(rep)
     first, last = calls[0], calls[-1]
     if accepted is not None:
-        met = ", ".join(margin_names_of(ms))
+        met = ", ".join(margin_names(ms))
         short = "config/trajectories/, one period, 0.5/0.3 s ramps"
         prov = {
             "controller": controller, "seed": fp["seed"],
@@ -1088,7 +1082,7 @@ def markdown(rep: dict[str, Any]) -> str:
     """The tuning report as Markdown."""
     fp = rep["settings"]
     ms = rep["margin_settings"]
-    names = margin_names_of(ms)
+    names = margin_names(ms)
     load_text = "" if LOAD_MARGIN not in names else (
         f", and +{float(ms['load_kg']):g} kg of payload in the middle of the window (judged on "
         f"its cost alone: at most {float(ms['load_floor']):g}; the ratio shown is over that)")
