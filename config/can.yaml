@@ -12,6 +12,7 @@ can:
   state_timeout_s: 1.0         # an NMT or CiA 402 state change (and 0x6061) must show within this
   master_node_id: 127          # the master's node id: it produces heartbeat 0x700 + this id
   stale_cycles: 3              # a leg whose sync TPDOs are older than this many cycles is "stale"
+  burst: true                  # a cycle's RPDOs (master) and a SYNC's TPDOs (rig) leave together where the transport can (udp_loopback: one datagram; docs/runtime.md)
   log_flush_s: 0.5             # the CAN log's writer process appends its ring to the spool this often (0: 50 ms)
   # Commissioning at the start of a run: write (the PDO maps, heartbeat, 0x60C2 and mode are written
   # into every drive; the virtual rig's default) or verify (they are read back and any difference

@@ -5,6 +5,8 @@ run:
   spin_s: 0.0002               # the longest spin before a deadline (real time)
   spin_adaptive: true          # spin only as long as this machine's wake-ups need (their measured
                                # p99 oversleep + 10 us, at most spin_s); false: spin_s always
+  spin_tolerance_s: 5.0e-5     # adaptive: the SYNC lateness accepted at that p99 (the spin covers only
+                               # the wake-up beyond it; 0: spin p99 + 10 us). docs/runtime.md, "Pacing"
   tpdo_wait_fraction: 0.6      # real time: wait for the TPDOs of this SYNC up to this fraction of T
   late_fraction: 0.5           # a SYNC later than this fraction of the period is "late"
   realtime:

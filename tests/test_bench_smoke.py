@@ -67,7 +67,9 @@ BENCHES: list[Bench] = [
     Bench("loop", 150, finite=(
         "platform.lateness_p99_us", "inprocess.lateness_p99_us", "two_process.lateness_p99_us",
         "two_process.tpdo_latency_p99_us", "two_process.interface_ping_pong_us.p50",
-        "two_process.pacing.spun_us_per_cycle", "adaptive_spin.spun_us_per_cycle.delta")),
+        "two_process.pacing.spun_us_per_cycle", "two_process.reference_us",
+        "adaptive_spin.spun_us_per_cycle.delta_median",
+        "burst.spun_us_per_cycle.delta_median", "burst.tpdo_latency_p99_us.delta_median")),
     Bench("estimator", 150, finite=(
         "fast_convergence_s", "initial_offset.fast_convergence_s",
         "load_change.details.*.true_fc_change_pct.*",

@@ -163,6 +163,35 @@ def test_only_one_reader_at_a_time_and_inline_pump():
         assert link._reader is None
 
 
+def test_a_failed_burst_is_counted_and_taken_back_from_the_log(tmp_path):
+    """A bus that groups a block's frames (udp_loopback) fails to send the block at its end:
+    the link counts each frame as a tx error (not sent), takes them back from the CAN log, and
+    raises nothing into the loop; a later frame goes out and is logged as usual."""
+    from stewart_hil.bus.trace import Recorder
+    from stewart_hil.transport import UdpLoopbackBus, free_ports
+
+    a, b = free_ports()
+    with UdpLoopbackBus(f"127.0.0.1:{a}>127.0.0.1:{b}") as bus:
+        rec = Recorder(tmp_path / "x", "log", "udp", flush_s=0)
+        link = CanLink(bus, rec)
+
+        def refuse(sock: object, packet: bytes, timeout: object) -> None:
+            raise can.CanOperationError("udp_loopback: send failed: no buffer (simulated)")
+
+        bus._sendto = refuse                    # type: ignore[method-assign]
+        with link.burst():
+            for k in range(3):
+                assert link.send(0x201 + k, b"\x01\x00")   # queued: the block's end sends
+        c = link.counters                      # the block's end raised inside the link
+        assert (c.tx, c.tx_errors) == (0, 3)
+        assert bus.stats["sent"] == 0
+        del bus._sendto
+        assert link.send(cia402.COB_SYNC, b"") and link.counters.tx == 1
+        rec.close()
+        lines = (tmp_path / "x.log").read_text().splitlines()
+        assert [ln.split()[2] for ln in lines] == ["080#"]
+
+
 def test_send_path_records_and_counts(tmp_path):
     from stewart_hil.bus.trace import Recorder
 

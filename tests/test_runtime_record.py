@@ -197,3 +197,14 @@ def test_pacer_spin_adapts_to_the_measured_oversleep():
         fixed.wait()
     assert fixed.spin == 0.0002 and fixed._n == 0
     assert 0.0 <= fixed.spun <= fixed.k * 0.001      # spun time is accounted, within the run
+
+
+@pytest.mark.parametrize("tolerance, expect_us", [(0.0, 110.0), (50e-6, 60.0), (500e-6, 0.0)])
+def test_pacer_spin_tolerance_takes_the_accepted_lateness_off_the_spin(tolerance, expect_us):
+    """run.spin_tolerance_s: the spin covers only the part of the quantile's wake-up beyond the
+    lateness accepted there (never below zero, never above run.spin_s)."""
+    p = Pacer(period=0.001, spin=0.0002, tolerance=tolerance)
+    for _ in range(p.WINDOW):
+        p._oversleep(100e-6)                 # every wake-up 100 us late: quantile 100 us
+    p._estimate()
+    assert p.spin == pytest.approx(expect_us * 1e-6, abs=1e-12)

@@ -218,7 +218,8 @@ def test_foreign_malformed_and_lost_datagrams_are_counted(ports):
         assert all(m is not None and bytes(m.data) == b"\x01\x02" for m in got)
         assert bus.recv(0.05) is None
         assert bus.stats == {"sent": 0, "received": 4, "lost": 2, "out_of_order": 1,
-                             "foreign": 1, "malformed": 6, "peer_restarts": 1}
+                             "foreign": 1, "malformed": 6, "peer_restarts": 1,
+                             "datagrams_sent": 0, "datagrams_received": 10}
 
 
 def test_send_to_an_absent_peer_is_lost_silently(ports):
@@ -318,3 +319,66 @@ def test_shutdown_wakes_a_receiver_in_another_thread(ports):
         b.shutdown()
         t.join(5)
         assert not t.is_alive() and "shut down" in out["err"]
+
+
+# -- bursts: several frames in one datagram ----------------------------------------------------
+
+def _msg(arb: int, data: bytes = b"\x01") -> can.Message:
+    return can.Message(arbitration_id=arb, data=data, is_extended_id=False)
+
+
+def test_a_burst_sends_its_frames_in_one_datagram_in_order(ports):
+    a, b = ends(ports)
+    with a, b:
+        with a.burst():
+            for k in range(6):
+                a.send(_msg(0x201 + k, bytes([k] * (k + 1))))
+            with a.burst():                          # nested: the outer block's end sends
+                a.send(_msg(0x080, b""))
+            assert a.stats["datagrams_sent"] == 0 and b.recv(0.02) is None
+        a.send(_msg(0x700 + 1, b"\x05"))             # outside: a datagram of its own
+        got = [b.recv(2.0) for _ in range(8)]
+        assert [m.arbitration_id for m in got] == [0x201, 0x202, 0x203, 0x204, 0x205, 0x206,
+                                                   0x080, 0x701]
+        assert [bytes(m.data) for m in got[:6]] == [bytes([k] * (k + 1)) for k in range(6)]
+        assert b.recv(0.02) is None
+        assert a.stats["sent"] == 8 and a.stats["datagrams_sent"] == 2
+        assert b.stats["received"] == 8 and b.stats["datagrams_received"] == 2
+        assert b.stats["lost"] == 0 and b.stats["malformed"] == 0
+
+
+def test_a_long_burst_is_split_at_burst_bytes(ports):
+    from stewart_hil.transport.udp import BURST_BYTES
+    a, b = ends(ports)
+    n = 2 * BURST_BYTES // (HEADER.size + 8) + 3
+    with a, b:
+        with a.burst():
+            for k in range(n):
+                a.send(_msg(0x181, k.to_bytes(8, "big")))
+        got = [b.recv(2.0) for _ in range(n)]
+        assert [int.from_bytes(m.data, "big") for m in got] == list(range(n))
+        assert a.stats["datagrams_sent"] == 3 and b.stats["lost"] == 0
+
+
+def test_a_lost_burst_counts_each_frame_and_a_bad_frame_keeps_the_ones_before(ports):
+    """A plain socket as the peer sends datagrams of several frames: a gap of one whole
+    datagram (six frames) is six lost frames; a malformed frame in the middle of a datagram
+    drops itself and what follows, not the frames before it."""
+    a, b = ports
+    with UdpLoopbackBus(f"127.0.0.1:{a}>127.0.0.1:{b}") as bus, \
+            socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as peer:
+        peer.bind(("127.0.0.1", b))
+
+        def frame(seq: int, arb: int = 0x181) -> bytes:
+            return HEADER.pack(MAGIC, 0, seq, arb, 2) + b"\x01\x02"
+
+        peer.sendto(b"".join(frame(s) for s in range(6)), ("127.0.0.1", a))
+        peer.sendto(b"".join(frame(s) for s in range(12, 18)), ("127.0.0.1", a))  # 6-11 lost
+        peer.sendto(frame(18) + frame(19) + HEADER.pack(0x00, 0, 20, 0x181, 2) + b"\x01\x02"
+                    + frame(21), ("127.0.0.1", a))
+        got = [bus.recv(2.0) for _ in range(14)]
+        assert all(m is not None for m in got)
+        assert bus.recv(0.05) is None
+        st = bus.stats
+        assert (st["received"], st["lost"], st["malformed"], st["datagrams_received"]) == \
+            (14, 6, 1, 3)

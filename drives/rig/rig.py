@@ -18,6 +18,7 @@ configuration or the command line names.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import gc
 import logging
 import math
@@ -78,6 +79,10 @@ class Rig:
                  profile: str | None = None, clock: Callable[[], float] = time.monotonic) -> None:
         self.cfg = cfg
         self.bus = bus
+        # a SYNC's TPDOs leave together where the bus can (udp_loopback: one datagram)
+        b = getattr(bus, "burst", None) if cfg["can"]["burst"] else None
+        self._burst: "contextlib.AbstractContextManager[None]" = (
+            b() if callable(b) else contextlib.nullcontext())
         self.single_cylinder = single_cylinder
         ids = list(cfg["can"]["node_ids"])
         self.node_ids = ids[:1] if single_cylinder else ids
@@ -195,10 +200,17 @@ class Rig:
         drives = self.drives
         counts, cps = self._sample()
         now = self._clock()
-        # every drive's TPDOs first (real drives answer a SYNC in parallel), then each applies
-        # its latched targets
-        latched = [d for d, c, w in zip(drives, counts, cps)
-                   if (cob is None or d.sync_cob == cob) and d.sync_latch(now, c, w)]
+        # every drive's TPDOs first (real drives answer a SYNC in parallel; here in one burst),
+        # then each applies its latched targets
+        latched: list[Drive] = []
+        try:
+            with self._burst:
+                latched = [d for d, c, w in zip(drives, counts, cps)
+                           if (cob is None or d.sync_cob == cob) and d.sync_latch(now, c, w)]
+        except can.CanError as exc:                    # the burst's send: as in _send
+            self._send_errors += int(getattr(exc, "frames", 1))
+            if self._send_errors <= 3:
+                logger.warning("rig: send of a SYNC's TPDOs failed: %s", exc)
         for d in latched:
             d.sync_apply()
         tq = self._torque

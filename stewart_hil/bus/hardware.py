@@ -215,7 +215,7 @@ class DriveInterface:
                 path = Path(self.cfg["run"]["out_dir"]) / f"can-{stamp}"
             self.recorder = Recorder(path, c["log_format"], str(c["channel"]),
                                      float(c["log_flush_s"]))
-            self.link = CanLink(self._bus, self.recorder)
+            self.link = CanLink(self._bus, self.recorder, burst=bool(self.cfg["can"]["burst"]))
             self._install_handlers()
             self.link.start_reader()
             self.commissioner = Commissioner(self.link, self.cfg, self.layout, self.monitor)

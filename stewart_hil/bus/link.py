@@ -90,9 +90,57 @@ class _Network(canopen.Network):
         self._link.send_checked(can_id, bytes(data), remote)
 
 
+class _LinkBurst:
+    """:meth:`CanLink.burst`: the bus's own burst (or nothing), its send error counted."""
+
+    __slots__ = ("link", "inner", "depth")
+
+    def __init__(self, link: "CanLink", inner: "contextlib.AbstractContextManager[None] | None"
+                 ) -> None:
+        self.link = link
+        self.inner = inner
+        self.depth = 0
+
+    def __enter__(self) -> None:
+        inner = self.inner
+        if inner is None:
+            return
+        link = self.link
+        with link._send_lock:
+            self.depth += 1
+            if self.depth == 1 and link.recorder is not None:
+                link._burst_sent = []
+        inner.__enter__()
+
+    def __exit__(self, *exc: object) -> None:
+        inner = self.inner
+        if inner is None:
+            return
+        link = self.link
+        with link._send_lock:
+            self.depth -= 1
+            sent = link._burst_sent if not self.depth else None
+            if not self.depth:
+                link._burst_sent = None
+        try:
+            inner.__exit__(*exc)      # not under the send lock: an in-process bus dispatches here
+        except can.CanError as err:
+            n = int(getattr(err, "frames", 1))
+            with link._send_lock:
+                c = link.counters
+                c.tx_errors += n
+                c.tx -= n
+            if sent and link.recorder is not None:
+                for ts, can_id in sent[-n:]:
+                    link.recorder.retract(ts, can_id)
+            logger.debug("burst of %d frame(s) failed: %s", n, err)
+
+
 class CanLink:
-    def __init__(self, bus: can.BusABC, recorder: "Recorder | None" = None) -> None:
+    def __init__(self, bus: can.BusABC, recorder: "Recorder | None" = None, *,
+                 burst: bool = True) -> None:
         self.bus = bus
+        self._use_burst = burst
         self.recorder = recorder
         self._record = recorder.record if recorder is not None else None
         self.network = _Network(self)
@@ -110,7 +158,9 @@ class CanLink:
         self._hb_stop = threading.Event()
         self._hb_period = 0.0              # 0: no heartbeat produced
         self._hb_inline = False            # the control thread sends it (take_heartbeat)
-        self._burst: "contextlib.AbstractContextManager[None] | None" = None
+        self._burst: "_LinkBurst | None" = None
+        #: (timestamp, can_id) of the frames recorded inside the current burst (None: no burst)
+        self._burst_sent: list[tuple[float, int]] | None = None
         self._hb_next = 0.0
         self._hb_cob = 0
         self._hb_data = b""
@@ -141,6 +191,8 @@ class CanLink:
             # is recorded during it), and the log keeps the order of the bus
             if self._record is not None:
                 self._record(ts, can_id, data, False)
+                if self._burst_sent is not None:
+                    self._burst_sent.append((ts, can_id))
             try:
                 self.bus.send(msg)
             except can.CanError as exc:
@@ -152,13 +204,16 @@ class CanLink:
             self.counters.tx += 1
         return True
 
-    def burst(self) -> "contextlib.AbstractContextManager[None]":
+    def burst(self) -> "_LinkBurst":
         """A block of hot-path sends the bus may deliver together (an in-process bus: one
-        handler call for a cycle's RPDOs); any other bus sends each at once."""
+        handler call for a cycle's RPDOs; ``udp_loopback``: one datagram); any other bus, or
+        ``burst=False`` (``can.burst``), sends each at once. A burst the bus fails to send at
+        the block's end is counted as that many ``tx_errors`` (and its frames taken back from
+        the CAN log), never raised: a hot path."""
         cm = self._burst
         if cm is None:
-            b = getattr(self.bus, "burst", None)
-            cm = self._burst = b() if callable(b) else contextlib.nullcontext()
+            b = getattr(self.bus, "burst", None) if self._use_burst else None
+            cm = self._burst = _LinkBurst(self, b() if callable(b) else None)
         return cm
 
     def send_checked(self, can_id: int, data: bytes, remote: bool = False) -> None:

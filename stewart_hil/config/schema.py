@@ -104,6 +104,7 @@ RULES: dict[str, Rule] = {
     # run
     "run.period_s": Rule(ge=0.0002, le=0.1),
     "run.spin_s": Rule(ge=0.0, le=0.01),
+    "run.spin_tolerance_s": Rule(ge=0.0, le=0.01),
     "run.late_fraction": FRACTION,
     "run.tpdo_wait_fraction": Rule(ge=0.0, le=0.9),
     "run.realtime.sched_fifo_priority": Rule(ge=1, le=99),

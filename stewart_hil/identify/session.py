@@ -196,7 +196,8 @@ def _identify(cfg: Config, plan: Plan, out_dir: str | Path | None, in_process: b
     if not lockstep:
         from stewart_hil.runtime.pacing import Pacer
 
-        pacer = Pacer(p.period_s, float(cfg["run"]["spin_s"]), bool(cfg["run"]["spin_adaptive"]))
+        pacer = Pacer(p.period_s, float(cfg["run"]["spin_s"]), bool(cfg["run"]["spin_adaptive"]),
+                      float(cfg["run"]["spin_tolerance_s"]))
     if changer is None:
         if in_process:
             changer = _LockedRigChanger(rig)

@@ -296,7 +296,8 @@ def run(cfg: "Config", opts: RunOptions, *, bus: "can.BusABC | None" = None,
             period, float(cfg["run"]["spin_s"]),
             (opts.tpdo_wait_fraction if opts.tpdo_wait_fraction is not None
              else float(cfg["run"]["tpdo_wait_fraction"])) * period,
-            adaptive=bool(cfg["run"]["spin_adaptive"]))
+            adaptive=bool(cfg["run"]["spin_adaptive"]),
+            tolerance=float(cfg["run"]["spin_tolerance_s"]))
         # -- a few SYNCs with the drives disabled: every TPDO answers, the legs are measured --
         y0 = _pre_cycles(hw, opts)
         check_start_legs(cfg, y0)

@@ -20,8 +20,10 @@ class Pacer:
 
     How long it spins adapts to this machine: it measures every wake-up's oversleep (how much
     later than asked the sleep returned) and spins for the ``QUANTILE`` of the last ``WINDOW``
-    oversleeps plus ``GUARD``, never more than ``spin`` (``run.spin_s``), from ``spin`` until the
-    first ``EVERY`` wake-ups are measured. A fixed spin must be sized for the slowest machine and
+    oversleeps plus ``GUARD``, less ``tolerance`` (``run.spin_tolerance_s``: the lateness a
+    deadline may have at that quantile, so the spin covers only the part of a late wake-up
+    beyond it), never more than ``spin`` (``run.spin_s``), from ``spin`` until the first
+    ``EVERY`` wake-ups are measured. A fixed spin must be sized for the slowest machine and
     burns that much CPU per cycle everywhere (200 us of 1,570 here); the oversleep this spin
     covers is the machine's, measured where it runs. ``adaptive=False`` (``run.spin_adaptive``)
     spins ``spin`` always."""
@@ -31,11 +33,13 @@ class Pacer:
     QUANTILE = 99.0         # percent of the wake-ups the spin covers
     GUARD = 10e-6           # s, added to the quantile
 
-    def __init__(self, period: float, spin: float, adaptive: bool = True) -> None:
+    def __init__(self, period: float, spin: float, adaptive: bool = True,
+                 tolerance: float = 0.0) -> None:
         self.period = period
         self.spin_max = float(spin)
         self.spin = float(spin)
         self.adaptive = adaptive
+        self.tolerance = float(tolerance)
         self.t0 = 0.0
         self.k = 0
         self.skipped = 0
@@ -86,7 +90,7 @@ class Pacer:
         self._due = False
         window = sorted(self._over[:min(self._n, self.WINDOW)])
         q = window[min(len(window) - 1, int(len(window) * self.QUANTILE / 100.0))]
-        self.spin = min(self.spin_max, max(0.0, q) + self.GUARD)
+        self.spin = min(self.spin_max, max(0.0, max(0.0, q) + self.GUARD - self.tolerance))
 
 
 class RealtimePacing:
@@ -99,8 +103,8 @@ class RealtimePacing:
     defer_rows = True
 
     def __init__(self, period: float, spin: float, tpdo_wait_s: float,
-                 adaptive: bool = True) -> None:
-        self.pacer = Pacer(period, spin, adaptive)
+                 adaptive: bool = True, tolerance: float = 0.0) -> None:
+        self.pacer = Pacer(period, spin, adaptive, tolerance)
         self.tpdo_wait_s = float(tpdo_wait_s)
 
     @property
@@ -111,6 +115,7 @@ class RealtimePacing:
         """The spin: the last adapted length and the mean time spun per cycle (us)."""
         p = self.pacer
         return {"spin_us": round(p.spin * 1e6, 3), "spin_max_us": round(p.spin_max * 1e6, 3),
+                "tolerance_us": round(p.tolerance * 1e6, 3),
                 "spun_us_per_cycle": round(p.spun / max(1, p.k) * 1e6, 3)}
 
     def start(self) -> None:

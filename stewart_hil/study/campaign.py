@@ -139,6 +139,8 @@ ANY = object()
 #: run lockstep: the real-time pacer's settings never change their rows.
 LATE_KEYS: dict[str, Any] = {
     "run.spin_adaptive": ANY,           # the real-time pacer's spin (docs/runtime.md)
+    "run.spin_tolerance_s": ANY,        # the real-time pacer's spin (docs/runtime.md)
+    "can.burst": ANY,                   # frames grouped into datagrams, not changed (runtime.md)
 }
 
 

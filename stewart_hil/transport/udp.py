@@ -16,22 +16,33 @@ peer's receive buffer full, is lost without an error on the sender), no error fr
 no bit timing (``bitrate`` is accepted and ignored), exactly two nodes. It exists to measure and
 test the two-process path (master process + rig process) on a machine without SocketCAN.
 
-Wire format, one CAN frame per datagram, network byte order::
+Wire format: a datagram carries one or more CAN frames, back to back, in send order; each
+frame, in network byte order::
 
     magic u8 (0x53) | flags u8 | seq u16 | arbitration id u32 | dlc u8 | data (dlc bytes)
 
 ``flags``: 0x01 extended id, 0x02 remote, 0x04 error frame, 0x08 CAN FD, 0x10 bit-rate switch,
 0x20 error state indicator. A remote frame carries its dlc but no data. ``seq`` counts the
-sender's frames modulo 2**16; the receiver uses it to count lost and out-of-order datagrams
-(:attr:`UdpLoopbackBus.stats`). Datagrams from any address but the peer, and malformed ones,
-are dropped and counted.
+sender's frames modulo 2**16; the receiver uses it to count lost and out-of-order frames
+(:attr:`UdpLoopbackBus.stats`). Datagrams from any address but the peer are dropped and
+counted; a malformed frame is counted and drops itself and the rest of its datagram.
+
+Sending is one ``sendto`` per frame, except inside :meth:`UdpLoopbackBus.burst`: the frames sent
+in that block leave together in one datagram when it ends (a cycle's six RPDOs, or a rig's six
+TPDOs: one system call and one wake-up of the peer instead of six). The frames and their order
+are the same; only their grouping into datagrams changes (a datagram lost loses all its frames,
+each counted as lost by the sequence numbers).
 
 Receiving blocks in ``select`` with the caller's timeout (microsecond resolution; never a busy
-wait); :meth:`shutdown` wakes a receiver blocked in another thread. Sending is one ``sendto``.
+wait); :meth:`shutdown` wakes a receiver blocked in another thread. The frames of one datagram
+are returned by consecutive ``recv`` calls (the later ones without a system call): a caller
+that waits on :meth:`UdpLoopbackBus.fileno` itself must first read with ``recv(0)`` until it
+returns None.
 """
 
 from __future__ import annotations
 
+import collections
 import ipaddress
 import itertools
 import select
@@ -49,7 +60,9 @@ MAGIC = 0x53
 HEADER = struct.Struct("!BBHIB")
 F_EXTENDED, F_REMOTE, F_ERROR, F_FD, F_BRS, F_ESI = 0x01, 0x02, 0x04, 0x08, 0x10, 0x20
 _FD_LENGTHS = frozenset((0, 1, 2, 3, 4, 5, 6, 7, 8, 12, 16, 20, 24, 32, 48, 64))
-_MAX_DATAGRAM = HEADER.size + 64
+#: a burst's datagram is sent once it holds this many bytes (the block goes on in the next one)
+BURST_BYTES = 1024
+_MAX_DATAGRAM = BURST_BYTES + HEADER.size + 64
 #: default receive buffer request (bytes; the kernel caps it at net.core.rmem_max)
 RECEIVE_BUFFER = 1 << 20
 
@@ -170,12 +183,17 @@ class UdpLoopbackBus(BusABC):
         self.channel_info = f"{INTERFACE} {self.channel}"
         self._seq = itertools.count()
         self._rx_seq: int | None = None
-        self._lock = threading.Lock()       # shutdown vs. send/recv bookkeeping
+        self._rxq: collections.deque[Message] = collections.deque()   # the rest of a datagram
+        self._lock = threading.Lock()       # shutdown vs. send/recv bookkeeping; a burst's frames
+        self._burst = _Burst(self)
+        self._pending: list[bytes] = []     # a burst's frames, not sent yet
+        self._pending_bytes = 0
         #: sent / received frames; lost (gaps in the peer's sequence), out_of_order (late or
-        #: duplicated), foreign (not from the peer), malformed datagrams; peer_restarts (the
-        #: peer's sequence began again at 0)
+        #: duplicated), foreign (datagrams not from the peer), malformed frames; peer_restarts
+        #: (the peer's sequence began again at 0); datagrams sent and received
         self.stats = {"sent": 0, "received": 0, "lost": 0, "out_of_order": 0, "foreign": 0,
-                      "malformed": 0, "peer_restarts": 0}
+                      "malformed": 0, "peer_restarts": 0, "datagrams_sent": 0,
+                      "datagrams_received": 0}
         super().__init__(channel=self.channel, can_filters=can_filters, **kwargs)
 
     # -- send -------------------------------------------------------------------------------
@@ -204,6 +222,44 @@ class UdpLoopbackBus(BusABC):
                  | (F_ESI if msg.error_state_indicator else 0))
         packet = HEADER.pack(MAGIC, flags, next(self._seq) & 0xFFFF,
                              msg.arbitration_id & 0x1FFFFFFF, n) + data
+        if self._burst.depth:
+            with self._lock:
+                if self._burst.depth:
+                    self._pending.append(packet)
+                    self._pending_bytes += len(packet)
+                    if self._pending_bytes >= BURST_BYTES:
+                        self._flush(timeout)
+                    return
+        self._sendto(sock, packet, timeout)
+        self.stats["sent"] += 1
+
+    def burst(self) -> "_Burst":
+        """A context manager: the frames sent inside the block (from any thread) leave in one
+        datagram when it ends, in send order (a datagram is sent early once it holds
+        ``BURST_BYTES``). A send error of that datagram is raised by the block's end as
+        :class:`can.CanOperationError`, with ``frames`` set to how many frames it held."""
+        return self._burst
+
+    def _flush(self, timeout: float | None = None) -> None:
+        """Send the burst's pending frames as one datagram (called with ``_lock``)."""
+        frames = self._pending
+        if not frames:
+            return
+        n = len(frames)
+        packet = frames[0] if n == 1 else b"".join(frames)
+        self._pending = []
+        self._pending_bytes = 0
+        sock = self._sock
+        try:
+            if sock is None:
+                raise CanOperationError(f"{INTERFACE}: send on a bus that is shut down")
+            self._sendto(sock, packet, timeout)
+        except CanOperationError as exc:
+            exc.frames = n  # type: ignore[attr-defined]
+            raise
+        self.stats["sent"] += n
+
+    def _sendto(self, sock: socket.socket, packet: bytes, timeout: float | None) -> None:
         try:
             sock.sendto(packet, self.peer_address)
         except BlockingIOError:
@@ -217,11 +273,13 @@ class UdpLoopbackBus(BusABC):
                 raise CanOperationError(f"{INTERFACE}: send failed: {exc}") from exc
         except OSError as exc:
             raise CanOperationError(f"{INTERFACE}: send failed: {exc}") from exc
-        self.stats["sent"] += 1
+        self.stats["datagrams_sent"] += 1
 
     # -- receive ----------------------------------------------------------------------------
 
     def _recv_internal(self, timeout: float | None) -> tuple[Message | None, bool]:
+        if self._rxq:
+            return self._rxq.popleft(), False
         sock = self._sock
         if sock is None:
             raise CanOperationError(f"{INTERFACE}: recv on a bus that is shut down")
@@ -260,9 +318,8 @@ class UdpLoopbackBus(BusABC):
             if addr[0] != peer[0] or addr[1] != peer[1]:
                 self.stats["foreign"] += 1
                 continue
-            msg = self._decode(packet)
-            if msg is not None:
-                return msg, False
+            if self._decode(packet):
+                return self._rxq.popleft(), False
 
     def _poll(self, wait: float | None) -> list[Any]:
         p = select.poll()
@@ -271,38 +328,52 @@ class UdpLoopbackBus(BusABC):
         ms = None if wait is None else max(1, int(wait * 1000.0 + 0.999))
         return p.poll(ms)
 
-    def _decode(self, packet: bytes) -> Message | None:
+    def _decode(self, packet: bytes) -> int:
+        """Queue the frames of one datagram (``_rxq``); returns how many."""
         st = self.stats
-        if len(packet) < HEADER.size:
+        st["datagrams_received"] += 1
+        size, total = HEADER.size, len(packet)
+        now = time.time()
+        channel = self.channel
+        rxq = self._rxq
+        pos = n = 0
+        if not total:
             st["malformed"] += 1
-            return None
-        magic, flags, seq, arb, dlc = HEADER.unpack_from(packet)
-        data = packet[HEADER.size:]
-        remote = bool(flags & F_REMOTE)
-        fd = bool(flags & F_FD)
-        if magic != MAGIC or (len(data) != (0 if remote else dlc)) or \
-                (dlc not in _FD_LENGTHS if fd else dlc > 8) or (remote and fd):
-            st["malformed"] += 1
-            return None
-        last = self._rx_seq
-        if last is not None:
-            gap = (seq - last - 1) & 0xFFFF
-            if gap:
-                if seq == 0:
-                    st["peer_restarts"] += 1
-                elif gap < 0x8000:
-                    st["lost"] += gap
-                else:
-                    st["out_of_order"] += 1
-                    seq = last            # keep the newest seen as the reference
-        self._rx_seq = seq
-        st["received"] += 1
-        return Message(timestamp=time.time(), arbitration_id=arb,
-                       is_extended_id=bool(flags & F_EXTENDED), is_remote_frame=remote,
-                       is_error_frame=bool(flags & F_ERROR), is_fd=fd,
-                       bitrate_switch=bool(flags & F_BRS),
-                       error_state_indicator=bool(flags & F_ESI), dlc=dlc, data=data,
-                       channel=self.channel, is_rx=True, check=False)
+        while pos < total:
+            if total - pos < size:
+                st["malformed"] += 1
+                break
+            magic, flags, seq, arb, dlc = HEADER.unpack_from(packet, pos)
+            remote = bool(flags & F_REMOTE)
+            fd = bool(flags & F_FD)
+            end = pos + size + (0 if remote else dlc)
+            if magic != MAGIC or end > total or (dlc not in _FD_LENGTHS if fd else dlc > 8) \
+                    or (remote and fd):
+                st["malformed"] += 1
+                break
+            data = packet[pos + size:end]
+            pos = end
+            last = self._rx_seq
+            if last is not None:
+                gap = (seq - last - 1) & 0xFFFF
+                if gap:
+                    if seq == 0:
+                        st["peer_restarts"] += 1
+                    elif gap < 0x8000:
+                        st["lost"] += gap
+                    else:
+                        st["out_of_order"] += 1
+                        seq = last            # keep the newest seen as the reference
+            self._rx_seq = seq
+            st["received"] += 1
+            rxq.append(Message(timestamp=now, arbitration_id=arb,
+                               is_extended_id=bool(flags & F_EXTENDED), is_remote_frame=remote,
+                               is_error_frame=bool(flags & F_ERROR), is_fd=fd,
+                               bitrate_switch=bool(flags & F_BRS),
+                               error_state_indicator=bool(flags & F_ESI), dlc=dlc, data=data,
+                               channel=channel, is_rx=True, check=False))
+            n += 1
+        return n
 
     # -- life cycle ---------------------------------------------------------------------------
 
@@ -318,6 +389,8 @@ class UdpLoopbackBus(BusABC):
             if self._is_shutdown:
                 return
             super().shutdown()
+            self._pending = []
+            self._rxq.clear()
             sock, self._sock = self._sock, None
             try:
                 self._wake_w.send(b"x")
@@ -331,3 +404,25 @@ class UdpLoopbackBus(BusABC):
     @staticmethod
     def _detect_available_configs() -> list[dict[str, Any]]:
         return []
+
+
+class _Burst:
+    """:meth:`UdpLoopbackBus.burst` (a plain class: reused every cycle, no generator); blocks
+    nest, the outermost one's end sends."""
+
+    __slots__ = ("bus", "depth")
+
+    def __init__(self, bus: UdpLoopbackBus) -> None:
+        self.bus = bus
+        self.depth = 0
+
+    def __enter__(self) -> None:
+        with self.bus._lock:
+            self.depth += 1
+
+    def __exit__(self, *exc: object) -> None:
+        bus = self.bus
+        with bus._lock:
+            self.depth -= 1
+            if not self.depth:
+                bus._flush()

@@ -38,11 +38,21 @@ each as subprocesses exactly as a user starts them:
   without; ...): ``monitor_pairs`` has each pair's lateness p99 ratio and CPU deltas and their
   medians, which the verdict judges (a single pair's ratio moved by more than 10 % with the load
   of this shared machine alone); ``two_process`` and ``two_process_monitor`` are the first pair.
-- ``two_process_fixed_spin``: two_process again, right after it, with the pacer's fixed spin
-  (``--set run.spin_adaptive=false``: ``run.spin_s`` before every deadline); ``adaptive_spin``
-  compares the two (time spun and master CPU per cycle, lateness p99). Informational, not
-  judged: a full run has it, ``--only two_process --fixed-spin`` too. ``pacing`` in each case
-  is the pacer's last spin and its mean time spun per cycle (``run.json`` ``timing.pacing``).
+- ``two_process_fixed_spin``: two_process with the pacer's fixed spin (``--set
+  run.spin_adaptive=false``: ``run.spin_s`` before every deadline); ``adaptive_spin`` compares
+  the two round by round (time spun and master CPU per cycle, lateness p99). Informational,
+  not judged: a full run has it, ``--only two_process --fixed-spin`` too. ``pacing`` in each
+  case is the pacer's last spin, its tolerance and its mean time spun per cycle (``run.json``
+  ``timing.pacing``).
+- ``two_process_per_frame``: two_process with one datagram per frame on both sides (``--set
+  can.burst=false`` for the master and the rig); ``burst`` compares the two round by round
+  (master and rig process CPU per cycle, TPDO latency, lateness). Informational, not judged:
+  a full run has it, ``--only two_process --per-frame`` too.
+- Every variant of two_process runs once per round, ``--pairs`` rounds, the order rotated
+  each round; the comparisons give each round's difference and the median. Every case has
+  ``reference_us`` (:func:`reference_us`: the host's speed just before it, as the time of one
+  RJTSC update in this process), and the comparisons ``master_cpu_per_reference``: this VM's
+  speed moves by 2x within an hour at a load average below 1, which no load figure shows.
 
 A run ends early when the loop safe-stops (``stop_reason``, ``safe_stop``); the figures then
 cover the cycles it ran (``cycles``). The figures come from each run's own ``run.json``
@@ -95,8 +105,9 @@ EXE = Path(sys.executable).with_name("stewart-hil")
 INTERFACE = "udp_loopback"
 INTERFACE_WHY = (
     "the project's own python-can interface (stewart_hil.transport.udp): unicast UDP between "
-    "two endpoints bound to 127.0.0.1, one CAN frame per datagram, blocking select (no busy "
-    "wait), refuses non-loopback addresses, counts lost datagrams by sequence number. The "
+    "two endpoints bound to 127.0.0.1, one CAN frame per datagram or a burst of a cycle's "
+    "frames in one (can.burst), blocking select (no busy wait), refuses non-loopback "
+    "addresses, counts lost frames by sequence number. The "
     "alternatives weighed (design notes 2, docs/runtime.md): python-can-remote (a TCP server "
     "that listens on 0.0.0.0 unless -H), udp_multicast (cannot bind to lo, only in a private "
     "netns), can-cannelloni (a young plugin, an extra dependency for the same datagram idea). "
@@ -192,7 +203,8 @@ def run_case(name: str, master_cmd: list[str], out: Path, seconds: float, period
              rig_cmd: list[str] | None, rig_pre: Any, timeout: float,
              master_pre: Any = None, client: "MonitorClient | None" = None) -> dict[str, Any]:
     env = dict(os.environ, PYTHONUNBUFFERED="1", MPLBACKEND="Agg")
-    res: dict[str, Any] = {"load_before": round(os.getloadavg()[0], 2)}
+    res: dict[str, Any] = {"load_before": round(os.getloadavg()[0], 2),
+                           "reference_us": reference_us()}
     rig = None
     rig_log = out / f"{name}-rig.log"
     if rig_cmd is not None:
@@ -418,9 +430,10 @@ from stewart_hil.config import load_config
 cfg = load_config()
 rt = apply_realtime(cfg["run"]["realtime"])
 period, seconds, spin = float(sys.argv[1]), float(sys.argv[2]), float(sys.argv[3])
+adaptive, tolerance = sys.argv[5] == "1", float(sys.argv[6])
 n = int(round(seconds / period))
 late = [0.0] * n
-p = Pacer(period, spin)
+p = Pacer(period, spin, adaptive, tolerance)
 p.start()
 for k in range(n):
     late[k] = p.wait()[1]
@@ -430,13 +443,14 @@ print(json.dumps({"lateness_s": late, "skipped": p.skipped, "spin_us": p.spin * 
 """
 
 
-def platform_case(seconds: float, period: float, spin: float, late_limit: float
-                  ) -> dict[str, Any]:
+def platform_case(seconds: float, period: float, spin: float, late_limit: float,
+                  adaptive: bool = True, tolerance: float = 0.0) -> dict[str, Any]:
     """The machine's own limit: the run's pacing (Pacer, the same real-time settings) with no
     work at all, cyclictest-style: what any loop in this process could hold on this machine."""
     load = round(os.getloadavg()[0], 2)
     out = subprocess.run([sys.executable, "-c", PLATFORM, str(period), str(seconds), str(spin),
-                          str(ROOT)], capture_output=True, text=True, timeout=seconds * 3 + 60)
+                          str(ROOT), "1" if adaptive else "0", repr(float(tolerance))],
+                         capture_output=True, text=True, timeout=seconds * 3 + 60)
     if out.returncode != 0:
         return {"error": out.stderr.strip().splitlines()[-1:] or ["failed"]}
     d = json.loads(out.stdout)
@@ -489,6 +503,9 @@ def main() -> int:
     ap.add_argument("--fixed-spin", action="store_true",
                     help="with --only two_process: also the case with the fixed spin "
                          "(run.spin_adaptive=false) for reference (always in a full run)")
+    ap.add_argument("--per-frame", action="store_true",
+                    help="with --only two_process: also the case with one datagram per frame "
+                         "(can.burst=false) for reference (always in a full run)")
     ap.add_argument("--smoke", action="store_true",
                     help="2 s per case: the code paths, not judged")
     args = ap.parse_args()
@@ -533,8 +550,11 @@ def main() -> int:
         common = ["--trajectory", str(traj), "--controller", "RJTSC", "--realtime",
                   "--cycles", str(cycles), "--no-live", *sets]
         if args.only in (None, "platform"):
-            result["platform"] = platform_case(args.seconds, period, float(cfg["run"]["spin_s"]),
-                                               float(cfg["run"]["late_fraction"]) * period)
+            run_c = cfg["run"]
+            result["platform"] = platform_case(args.seconds, period, float(run_c["spin_s"]),
+                                               float(run_c["late_fraction"]) * period,
+                                               bool(run_c["spin_adaptive"]),
+                                               float(run_c["spin_tolerance_s"]))
         if args.only in (None, "inprocess"):
             result["inprocess"] = run_case(
                 "inprocess", [str(EXE), "sim", *common, "--out", str(out / "inprocess")],
@@ -542,11 +562,11 @@ def main() -> int:
                 preexec(None, args.master_fifo))
             result["inprocess"]["interface"] = "inprocess (stewart_hil.transport.inproc)"
             result["inprocess"]["master_process"] = {"sched_fifo": args.master_fifo}
-        def two_case(k: int, name: str | None = None,
-                     extra: tuple[str, ...] = ()) -> dict[str, Any]:
+        def two_case(k: int, name: str | None = None, extra: tuple[str, ...] = (),
+                     rig_extra: tuple[str, ...] = ()) -> dict[str, Any]:
             a, b = free_ports(2)
             rig_cmd = [str(EXE), "rig", "--interface", INTERFACE,
-                       "--channel", f"127.0.0.1:{b}>127.0.0.1:{a}", *sets]
+                       "--channel", f"127.0.0.1:{b}>127.0.0.1:{a}", *sets, *rig_extra]
             name = name or ("two_process" if k == 0 else f"two_process-{k}")
             master_cmd = [str(EXE), "run", *common, "--interface", INTERFACE,
                           "--channel", f"127.0.0.1:{a}>127.0.0.1:{b}",
@@ -565,52 +585,138 @@ def main() -> int:
 
         with_monitor = args.only in (None, "two_process_monitor")
         if args.only in (None, "two_process", "two_process_monitor"):
-            # the monitor's cost is judged on --pairs interleaved pairs (off/on, then on/off,
-            # ...): drift of a shared machine's load then falls on both sides alike
-            offs: list[dict[str, Any]] = []
-            ons: list[dict[str, Any]] = []
-            for k in range(args.pairs if with_monitor else 1):
-                for side in (("off", "on") if k % 2 == 0 else ("on", "off")):
+            # every variant of two_process (the monitor, the fixed spin, one datagram per frame)
+            # is judged against two_process on --pairs interleaved rounds, the order rotated
+            # each round: drift of a shared machine's speed then falls on all sides alike
+            sides = ["off"] + (["on"] if with_monitor else []) + \
+                (["fixed"] if args.only is None or args.fixed_spin else []) + \
+                (["per_frame"] if args.only is None or args.per_frame else [])
+            got: dict[str, list[dict[str, Any]]] = {s: [] for s in sides}
+            unb = ("--set", "can.burst=false")
+            rounds = args.pairs if len(sides) > 1 else 1
+            for k in range(rounds):
+                for side in sides[k % len(sides):] + sides[:k % len(sides)]:
+                    sfx = "" if k == 0 else f"-{k}"
                     if side == "off":
-                        offs.append(two_case(k))
-                    elif with_monitor:
-                        ons.append(monitor_case(out, args.seconds, period, sets, common,
-                                                rig_cpu, rig_fifo, timeout, args.master_fifo,
-                                                k))
+                        got[side].append(two_case(k))
+                    elif side == "on":
+                        got[side].append(monitor_case(out, args.seconds, period, sets, common,
+                                                      rig_cpu, rig_fifo, timeout,
+                                                      args.master_fifo, k))
+                    elif side == "fixed":
+                        # the pacer's fixed spin (run.spin_adaptive=false)
+                        got[side].append(two_case(k, "two_process_fixed_spin" + sfx,
+                                                  ("--set", "run.spin_adaptive=false")))
+                    else:
+                        # one datagram per frame on both sides (can.burst=false)
+                        got[side].append(two_case(k, "two_process_per_frame" + sfx, unb, unb))
+            offs = got["off"]
             result["two_process"] = offs[0]
-            if args.only is None or args.fixed_spin:
-                # the same case with the pacer's fixed spin (run.spin_adaptive=false), right after
-                # it: what the adaptive spin saves, measured in the same run
-                fixed = two_case(0, "two_process_fixed_spin",
-                                 ("--set", "run.spin_adaptive=false"))
-                result["two_process_fixed_spin"] = fixed
-                result["adaptive_spin"] = adaptive_spin(offs[0], fixed)
-            if ons:
-                result["two_process_monitor"] = ons[0]
-                result["monitor_pairs"] = monitor_pairs(offs, ons)
+            if got.get("fixed"):
+                result["two_process_fixed_spin"] = got["fixed"][0]
+                result["adaptive_spin"] = adaptive_spin(offs, got["fixed"])
+            if got.get("per_frame"):
+                result["two_process_per_frame"] = got["per_frame"][0]
+                result["burst"] = burst_effect(offs, got["per_frame"])
+            if got.get("on"):
+                result["two_process_monitor"] = got["on"][0]
+                result["monitor_pairs"] = monitor_pairs(offs, got["on"])
     result["verdict"] = verdict(result, args.smoke)
     print(json.dumps(result))
     return 0
 
 
-def adaptive_spin(adaptive: dict[str, Any], fixed: dict[str, Any]) -> dict[str, Any]:
-    """two_process with the adaptive spin against the fixed one (run.spin_adaptive=false) of
-    the same bench run: CPU per cycle spun and of the master process, lateness p99."""
-    def get(r: dict[str, Any], *keys: str) -> Any:
-        for k in keys:
-            r = r.get(k) if isinstance(r, dict) else None
-        return r
+def _get(r: dict[str, Any], *path: str) -> Any:
+    for k in path:
+        r = r.get(k) if isinstance(r, dict) else None
+    return r
 
-    out: dict[str, Any] = {}
-    for key, path in (("spun_us_per_cycle", ("pacing", "spun_us_per_cycle")),
-                      ("spin_us", ("pacing", "spin_us")),
-                      ("master_process_cpu_us_per_cycle", ("master_process_cpu_us_per_cycle",)),
-                      ("lateness_p99_us", ("lateness_p99_us",)),
-                      ("late_cycles", ("late_cycles",))):
-        a, f = get(adaptive, *path), get(fixed, *path)
-        out[key] = {"adaptive": a, "fixed": f,
-                    "delta": round(a - f, 3) if a is not None and f is not None else None}
+
+def _med(xs: list[Any]) -> float | None:
+    ok = [x for x in xs if x is not None]
+    return round(float(statistics.median(ok)), 3) if ok else None
+
+
+def _paired(a: list[dict[str, Any]], b: list[dict[str, Any]], names: tuple[str, str],
+            keys: tuple[tuple[str, tuple[str, ...]], ...]) -> dict[str, Any]:
+    """Two variants of two_process over the bench's interleaved rounds: per key, each round's
+    value in both, their difference, and the median difference (what compares: the host's
+    speed moves between rounds, less within one). ``per_reference``: the master's CPU over the
+    host reference of its own case (``reference_us``), a speed-free ratio."""
+    out: dict[str, Any] = {"rounds": min(len(a), len(b))}
+    for key, path in keys:
+        xs = [_get(r, *path) for r in a]
+        ys = [_get(r, *path) for r in b]
+        ds = [round(x - y, 3) if x is not None and y is not None else None
+              for x, y in zip(xs, ys)]
+        out[key] = {names[0]: xs, names[1]: ys, "delta": ds, "delta_median": _med(ds)}
+
+    def per_ref(r: dict[str, Any]) -> float | None:
+        m, ref = r.get("master_process_cpu_us_per_cycle"), r.get("reference_us")
+        return round(m / ref, 3) if m is not None and ref else None
+
+    xs, ys = [per_ref(r) for r in a], [per_ref(r) for r in b]
+    out["master_cpu_per_reference"] = {
+        names[0]: xs, names[1]: ys, names[0] + "_median": _med(xs),
+        names[1] + "_median": _med(ys)}
     return out
+
+
+def adaptive_spin(adaptive: list[dict[str, Any]], fixed: list[dict[str, Any]]) -> dict[str, Any]:
+    """two_process with the adaptive spin against the fixed one (run.spin_adaptive=false), round
+    by round: CPU per cycle spun and of the master process, lateness p99."""
+    return _paired(adaptive, fixed, ("adaptive", "fixed"), (
+        ("spun_us_per_cycle", ("pacing", "spun_us_per_cycle")),
+        ("spin_us", ("pacing", "spin_us")),
+        ("master_process_cpu_us_per_cycle", ("master_process_cpu_us_per_cycle",)),
+        ("lateness_p99_us", ("lateness_p99_us",)),
+        ("late_cycles", ("late_cycles",))))
+
+
+def burst_effect(burst: list[dict[str, Any]], per_frame: list[dict[str, Any]]
+                 ) -> dict[str, Any]:
+    """two_process (can.burst: a cycle's RPDOs in one datagram, a SYNC's TPDOs in one) against
+    one datagram per frame (can.burst=false), round by round: master and rig process CPU per
+    cycle, the time spun, TPDO latency, lateness."""
+    return _paired(burst, per_frame, ("burst", "per_frame"), (
+        ("master_process_cpu_us_per_cycle", ("master_process_cpu_us_per_cycle",)),
+        ("rig_process_cpu_us_per_cycle", ("rig_process_cpu_us_per_cycle",)),
+        ("spun_us_per_cycle", ("pacing", "spun_us_per_cycle")),
+        ("controller_cpu_us", ("controller_cpu_us",)),
+        ("tpdo_latency_p99_us", ("tpdo_latency_p99_us",)),
+        ("lateness_p99_us", ("lateness_p99_us",)),
+        ("late_cycles", ("late_cycles",))))
+
+
+_REF: list[Any] = []
+
+
+def reference_us(n: int = 400, blocks: int = 5) -> float:
+    """The host's speed now: the median over ``blocks`` of the mean time of RJTSC's
+    ``update`` on the roll table (a fixed, deterministic Python + numpy workload like the
+    master's), in us. This shared VM's speed moves by 2x within an hour while its load average
+    stays below 1 (measured: 38 us at 19:13, 89 us at 19:30 on 24 Dec 2026), so a case's CPU
+    figures compare with another's only next to it."""
+    if not _REF:
+        from stewart_hil.control.laws import make_controller
+        from stewart_hil.model import Model
+        from stewart_hil.trajectory import prepare
+
+        cfg = load_config()
+        model = Model.from_config(cfg)
+        tab = prepare("roll", cfg, model)
+        law = make_controller("RJTSC", cfg, model)
+        law.bind(tab)
+        ys = tab.y_d + np.random.default_rng(1).normal(0.0, 2e-4, tab.y_d.shape)
+        _REF.extend((law, ys))
+    law, ys = _REF
+    times = []
+    for b in range(blocks):
+        t0 = time.perf_counter()
+        for k in range(b * n, (b + 1) * n):
+            law.update(k % len(ys), ys[k % len(ys)])
+        times.append((time.perf_counter() - t0) / n * 1e6)
+    return round(float(statistics.median(times)), 2)
 
 
 def monitor_pairs(offs: list[dict[str, Any]], ons: list[dict[str, Any]]) -> dict[str, Any]:
