@@ -428,6 +428,10 @@ def _setup_tune(p: argparse.ArgumentParser) -> None:
     p.add_argument("--load-floor", type=float, default=5.0, metavar="COST",
                    help="the load margin's highest accepted cost (default 5: five times the "
                         "paper's bound)")
+    p.add_argument("--load-in-search", action="store_true",
+                   help="with --load-margin: every trial also runs the load margin's runs and "
+                        "its value gains max(0, their worst cost - the floor), so the search "
+                        "sees the load change (twice the runs a trial; a new study)")
     p.add_argument("--out", metavar="DIR", help="tuning directory (tune.sqlite, campaign.sqlite, "
                                                 "report, <law>.yaml)")
     p.add_argument("--address", help="an existing Ray cluster: auto or HOST:PORT (default: a "
@@ -472,6 +476,9 @@ def cmd_tune(args: argparse.Namespace) -> int:
         raise ConfigError("--load-margin", str(args.load_margin), "must be 0..10000 kg")
     if not (args.load_floor > 0.0) or not math.isfinite(args.load_floor):
         raise ConfigError("--load-floor", str(args.load_floor), "must be > 0")
+    if args.load_in_search and not args.load_margin > 0:
+        raise ConfigError("--load-in-search", "", "needs --load-margin KG (the payload step "
+                                                  "the search and the margin use)")
     margins = tune.MarginSettings(candidates=args.candidates, load_kg=args.load_margin,
                                   load_floor=args.load_floor)
     hw_cfg = tune.hardware_config(args.config, args.set, margins.hardware)
@@ -481,7 +488,8 @@ def cmd_tune(args: argparse.Namespace) -> int:
     res = tune.run_tune(cfg, Path(args.out), controller=args.controller, rigs=args.rigs,
                         trials=args.trials, seed=args.seed, hw_cfg=hw_cfg, motions=motions,
                         address=args.address, cpus=args.cpus, progress=sys.stdout.isatty(),
-                        margins=margins, command=command)
+                        margins=margins, command=command,
+                        load_search=args.load_in_search)
     Console().print(Markdown(tune.markdown(res.report)))
     print(f"tuning directory: {res.out_dir} ({res.trials} trials, {res.ran_trials} now; "
           f"{res.runs_ran} runs now; {res.wall_s:.0f} s)")

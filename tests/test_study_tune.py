@@ -14,6 +14,7 @@ import pytest
 import yaml
 
 from stewart_hil.config import load_config
+from stewart_hil.errors import ConfigError
 from stewart_hil.study import tune
 from stewart_hil.study.campaign import ray_session
 from stewart_hil.study.store import Store
@@ -166,6 +167,54 @@ def test_the_margin_check_rejects_a_gain_set_unstable_at_x2_and_accepts_a_safe_o
     assert all(shipped["margins"][n]["passed"] is None for n in tune.MARGINS[1:])
     assert paper["accepted"] is True
     assert all(paper["margins"][n]["passed"] is True for n in tune.MARGINS)
+
+
+def test_the_load_in_the_search_adds_its_hinge_and_the_margin_reuses_its_runs(
+        local_ray, cfg, motion, tmp_path):
+    """--load-in-search: every trial also runs the load margin's runs; its value is its own
+    trial value plus max(0, the worst load cost - the floor) (the same rows give the same
+    value again), the margin finds those runs in the store, and a study made without it
+    refuses to be continued with it (another fingerprint)."""
+    out = tmp_path / "load-search"
+    margins = tune.MarginSettings(candidates=1, load_kg=300.0, load_floor=0.5)
+    res = tune.run_tune(cfg, out, controller="PIDJSC", rigs=1, trials=2, seed=4,
+                        hw_cfg=tune.hardware_config(None, CFG_SETS), motions=[motion],
+                        max_cycles=MAX_CYCLES, sets=RUN_SETS, margins=margins,
+                        command="pytest", load_search=True, echo=lambda line: None)
+    assert (res.trials, res.ran_trials) == (2, 2)
+    study = tune.open_study(out, "PIDJSC", create=False)
+    assert study.user_attrs["settings"]["load_search"] == {"kg": 300.0, "floor": 0.5}
+    assert "+300 kg mid-window - 0.5) (the load change in the search)" in \
+        (out / "report.md").read_text()
+    with Store(out) as st:
+        rows = st.rows()
+    st_ = tune.TuneSettings("PIDJSC", 4, 1, tune.tuning_motions(cfg, [motion]),
+                            sets=RUN_SETS, max_cycles=MAX_CYCLES, margins=margins,
+                            load_search=True)
+    hinged = 0
+    for t in tune.completed(study):
+        g = tune.gain_sets("PIDJSC", dict(t.params))
+        own = [r for r in rows if r["tune_margin"] == "none" and
+               all(x in r["overrides"] for x in g)]
+        load = [r for r in rows if r["tune_margin"] == tune.LOAD_MARGIN and
+                all(x in r["overrides"] for x in g)]
+        assert len(own) == 1 and len(load) == 1
+        plain = tune.trial_value([tune.run_cost(own[0], max_cycles=MAX_CYCLES)])
+        worst = tune.pose_cost(load[0], max_cycles=MAX_CYCLES)
+        assert t.value == pytest.approx(plain + max(0.0, worst - 0.5), rel=1e-12)
+        assert t.value == tune.search_value(own, load, st_)
+        hinged += worst > 0.5
+    assert hinged >= 1                 # +300 kg on the tiny motion costs more than 0.5
+    # the margin check ran no second copy of the load runs: one per trial in the store
+    assert len([r for r in rows if r["tune_margin"] == tune.LOAD_MARGIN]) == 2
+    with pytest.raises(ConfigError, match="holds a tuning with other settings"):
+        tune.run_tune(cfg, out, controller="PIDJSC", rigs=1, trials=3, seed=4,
+                      hw_cfg=tune.hardware_config(None, CFG_SETS), motions=[motion],
+                      max_cycles=MAX_CYCLES, sets=RUN_SETS, margins=margins,
+                      command="pytest", echo=lambda line: None)
+    with pytest.raises(ConfigError, match="--load-in-search.*needs --load-margin"):
+        tune.run_tune(cfg, tmp_path / "x", controller="PIDJSC", rigs=1, trials=1, seed=4,
+                      motions=[motion], load_search=True, echo=lambda line: None)
 
 
 def test_the_load_margin_steps_the_payload_mid_window_and_judges_the_cost_alone(

@@ -249,6 +249,11 @@ class TuneSettings:
     max_cycles: int | None = None
     cost: CostSettings = field(default_factory=CostSettings)
     margins: MarginSettings = field(default_factory=MarginSettings)
+    #: the load change inside the search (``--load-in-search``): every trial also runs the load
+    #: margin's runs (``margins.load_kg``), and its value gains the hinge max(0, the worst of
+    #: their costs - ``margins.load_floor``), so TPE is steered away from gains that lose the
+    #: payload, not only told at the end (docs/tuning.md, "(e)")
+    load_search: bool = False
 
     def fingerprint(self, cfg_hash: str) -> dict[str, Any]:
         """What defines the trials, which a resume must match (JSON). The margins are not in
@@ -260,7 +265,11 @@ class TuneSettings:
                 "sets": list(self.sets), "max_cycles": self.max_cycles,
                 "cost": asdict(self.cost),
                 "space": [_jsonable(asdict(p)) for p in SPACES[self.controller]],
-                "train_index_base": TRAIN_INDEX_BASE, "config_hash": cfg_hash}
+                "train_index_base": TRAIN_INDEX_BASE, "config_hash": cfg_hash,
+                # only when on: the studies made before it keep their fingerprint
+                **({"load_search": {"kg": self.margins.load_kg,
+                                    "floor": self.margins.load_floor}}
+                   if self.load_search else {})}
 
 
 def _jsonable(o: Any) -> Any:
@@ -449,13 +458,34 @@ def margin_specs(st: TuneSettings, rigs: Sequence[TrainingRig], gains: dict[str,
     out["hardware_2ms"] = [_spec(st, r, m, g, text=r.hw_text, margin="hardware_2ms")
                            for r in rigs for m in st.motions]
     if ms.load_kg > 0:
-        at = {m.label: load_step_at_s(m, cfg, st.sets) for m in st.motions}
-        out[LOAD_MARGIN] = [
-            _spec(st, r, m, g + (f"rig.load_step.at_s={_num(at[m.label])}",
+        out[LOAD_MARGIN] = load_specs(st, rigs, gains, cfg)
+    return out
+
+
+def load_specs(st: TuneSettings, rigs: Sequence[TrainingRig], gains: dict[str, float],
+               cfg: "Config") -> list[RunSpec]:
+    """The load margin's runs (every rig x motion with +``load_kg`` at the middle of its
+    window), in the order of :func:`trial_specs`; the search's load runs are the same runs
+    (``load_search``), so the margin finds them in the store."""
+    ms = st.margins
+    g = gain_sets(st.controller, gains)
+    at = {m.label: load_step_at_s(m, cfg, st.sets) for m in st.motions}
+    return [_spec(st, r, m, g + (f"rig.load_step.at_s={_num(at[m.label])}",
                                  f"rig.load_step.mass_kg={_num(ms.load_kg)}"),
                   margin=LOAD_MARGIN)
             for r in rigs for m in st.motions]
-    return out
+
+
+def search_value(rows: Sequence[dict[str, Any]], load_rows: Sequence[dict[str, Any]],
+                 st: TuneSettings) -> float:
+    """A trial's value in the search: :func:`trial_value` of its runs, plus (``load_search``)
+    the hinge max(0, the worst :func:`pose_cost` of its load runs - ``load_floor``): zero for
+    gains that hold the payload within the floor, so it reorders only the ones that do not."""
+    value = trial_value([run_cost(r, st.cost, st.max_cycles) for r in rows], st.cost)
+    if load_rows:
+        worst = max(pose_cost(r, st.cost, st.max_cycles) for r in load_rows)
+        value += max(0.0, worst - st.margins.load_floor)
+    return value
 
 
 def run_complete(row: dict[str, Any], max_cycles: int | None = None) -> bool:
@@ -739,7 +769,7 @@ def run_tune(cfg: "Config", out_dir: Path, *, controller: str, rigs: int, trials
              seed: int, hw_cfg: "Config | None" = None, motions: Sequence[str] | None = None,
              address: str | None = None, cpus: int | None = None, progress: bool = False,
              max_cycles: int | None = None, margins: MarginSettings | None = None,
-             sets: Sequence[str] = TUNE_SETS, command: str = "",
+             sets: Sequence[str] = TUNE_SETS, command: str = "", load_search: bool = False,
              echo: Callable[[str], None] = print) -> TuneResult:
     """``stewart-hil tune``: run the study up to ``trials`` completed trials, then check the
     margins of the best trials and write the accepted gains and the report (module docstring).
@@ -761,9 +791,13 @@ def run_tune(cfg: "Config", out_dir: Path, *, controller: str, rigs: int, trials
         raise ConfigError("--seed", str(seed), "must be >= 0")
     out_dir = Path(out_dir)
     margins = margins or MarginSettings()
+    if load_search and not margins.load_kg > 0:
+        raise ConfigError("--load-in-search", "", "needs --load-margin KG (the payload step the "
+                                                  "search and the margin use)")
     hw_cfg = hw_cfg if hw_cfg is not None else hardware_config(None, [], margins.hardware)
     st = TuneSettings(controller, int(seed), int(rigs), tuning_motions(cfg, motions),
-                      sets=tuple(sets), max_cycles=max_cycles, margins=margins)
+                      sets=tuple(sets), max_cycles=max_cycles, margins=margins,
+                      load_search=bool(load_search))
     fp = st.fingerprint(config_hash(cfg.to_dict()))
     fp_hash = hashlib.sha256(json.dumps(fp, sort_keys=True).encode()).hexdigest()
     _optuna()                                   # installed, or one line
@@ -805,12 +839,12 @@ def run_tune(cfg: "Config", out_dir: Path, *, controller: str, rigs: int, trials
                 break
             number, gains = next_trial(study, seed, dists)
             specs = trial_specs(st, train, gains)
-            ev = engine(specs)
+            lspecs = load_specs(st, train, gains, cfg) if st.load_search else []
+            ev = engine(specs + lspecs)
             if ev.interrupted:
                 stop.set, stop.signal = True, ev.signal
                 break
-            rows = ev.ordered(specs)
-            value = trial_value([run_cost(r, st.cost, st.max_cycles) for r in rows], st.cost)
+            value = search_value(ev.ordered(specs), ev.ordered(lspecs), st)
             study.tell(number, value)
             res.ran_trials += 1
             best = min(t.value for t in completed(study))
@@ -1098,7 +1132,10 @@ def markdown(rep: dict[str, Any]) -> str:
              f"{fp['cost']['translation_mm']:g} mm) + {fp['cost']['force_weight']:g} x force rms "
              f"above 30 Hz / {fp['cost']['force_ref_n']:g} N; {fp['cost']['fail_cost']:g} for a "
              f"run that did not complete; a trial's value: the p{fp['cost']['percentile']:g} over "
-             f"its runs.", ""]
+             f"its runs" + (
+                 f", + max(0, the worst cost over the whole pose of its runs with "
+                 f"+{fp['load_search']['kg']:g} kg mid-window - {fp['load_search']['floor']:g}) "
+                 f"(the load change in the search)." if fp.get("load_search") else "."), ""]
     best = rep.get("best")
     if best:
         first = rep.get("first_value")
