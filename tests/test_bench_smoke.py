@@ -63,7 +63,7 @@ BENCHES: list[Bench] = [
                        "busoff_safe_by_drive_watchdog judges that"}),
     Bench("sim", 150, finite=(
         "realtime_factor", "cycles_per_s", "parts_us.*", "overhead_ratio", "cpu_us_per_cycle",
-        "compare_wall_s", "rss_growth_mb_per_hour", "close_s_per_hour")),
+        "compare_wall_s", "rss_growth_mb_per_hour", "close_s_per_hour", "reference_us.*")),
     Bench("loop", 150, finite=(
         "platform.lateness_p99_us", "inprocess.lateness_p99_us", "two_process.lateness_p99_us",
         "two_process.tpdo_latency_p99_us", "two_process.interface_ping_pong_us.p50",

@@ -60,6 +60,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import numpy as np  # noqa: E402
+from _host import reference_us  # noqa: E402
 from _verdict import Verdict  # noqa: E402
 
 EXE = Path(sys.executable).with_name("stewart-hil")
@@ -204,8 +205,10 @@ def main(argv: list[str] | None = None) -> int:
     long_s = 12.0 if smoke else args.long_s
     work = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="bench-sim-"))
     work.mkdir(parents=True, exist_ok=True)
-    res: dict[str, Any] = {"load_before": os.getloadavg()[0], "smoke": smoke}
+    res: dict[str, Any] = {"load_before": os.getloadavg()[0], "smoke": smoke,
+                           "reference_us": {"before": reference_us()}}
     runs = sim_runs(work, repeats, 400 if smoke else None)
+    res["reference_us"]["after_sim_runs"] = reference_us()
     med = sorted(runs, key=lambda r: r["realtime_factor"])[len(runs) // 2]
     res.update({"realtime_factor": med["realtime_factor"],
                 "cycles_per_s": med["cycles"] / med["loop_wall_s"],
