@@ -146,9 +146,13 @@ class Rig:
         try:
             self.bus.send(msg)
         except can.CanError as exc:                    # a full queue must not kill the rig
-            self._send_errors += 1
-            if self._send_errors <= 3:
-                logger.warning("rig: send of 0x%03X failed: %s", cob_id, exc)
+            self._send_failed(1, f"0x{cob_id:03X}", exc)
+
+    def _send_failed(self, frames: int, what: str, exc: BaseException) -> None:
+        """Count a failed send (the first three are logged): the rig keeps answering."""
+        self._send_errors += frames
+        if self._send_errors <= 3:
+            logger.warning("rig: send of %s failed: %s", what, exc)
 
     # -- dispatch ----------------------------------------------------------------------------
 
@@ -207,10 +211,8 @@ class Rig:
             with self._burst:
                 latched = [d for d, c, w in zip(drives, counts, cps)
                            if (cob is None or d.sync_cob == cob) and d.sync_latch(now, c, w)]
-        except can.CanError as exc:                    # the burst's send: as in _send
-            self._send_errors += int(getattr(exc, "frames", 1))
-            if self._send_errors <= 3:
-                logger.warning("rig: send of a SYNC's TPDOs failed: %s", exc)
+        except can.CanError as exc:                    # the burst's send
+            self._send_failed(int(getattr(exc, "frames", 1)), "a SYNC's TPDOs", exc)
         for d in latched:
             d.sync_apply()
         tq = self._torque

@@ -638,6 +638,10 @@ def _med(xs: list[Any]) -> float | None:
     return round(float(statistics.median(ok)), 3) if ok else None
 
 
+def _delta(x: Any, y: Any) -> float | None:
+    return round(x - y, 3) if x is not None and y is not None else None
+
+
 def _paired(a: list[dict[str, Any]], b: list[dict[str, Any]], names: tuple[str, str],
             keys: tuple[tuple[str, tuple[str, ...]], ...]) -> dict[str, Any]:
     """Two variants of two_process over the bench's interleaved rounds: per key, each round's
@@ -648,8 +652,7 @@ def _paired(a: list[dict[str, Any]], b: list[dict[str, Any]], names: tuple[str, 
     for key, path in keys:
         xs = [_get(r, *path) for r in a]
         ys = [_get(r, *path) for r in b]
-        ds = [round(x - y, 3) if x is not None and y is not None else None
-              for x, y in zip(xs, ys)]
+        ds = [_delta(x, y) for x, y in zip(xs, ys)]
         out[key] = {names[0]: xs, names[1]: ys, "delta": ds, "delta_median": _med(ds)}
 
     def per_ref(r: dict[str, Any]) -> float | None:
@@ -696,20 +699,12 @@ def monitor_pairs(offs: list[dict[str, Any]], ons: list[dict[str, Any]]) -> dict
         a, b = on.get("lateness_p99_us"), off.get("lateness_p99_us")
         return round(a / b, 3) if a is not None and b else None
 
-    def delta(on: dict[str, Any], off: dict[str, Any], key: str) -> float | None:
-        a, b = on.get(key), off.get(key)
-        return round(a - b, 3) if a is not None and b is not None else None
-
-    def med(xs: list[float | None]) -> float | None:
-        ok = [x for x in xs if x is not None]
-        return round(float(statistics.median(ok)), 3) if ok else None
-
     out: dict[str, Any] = {"pairs": len(ons), "order": "off/on, on/off, ... (interleaved)"}
     out["lateness_p99_ratio"] = [ratio(b, a) for a, b in zip(offs, ons)]
-    out["lateness_p99_ratio_median"] = med(out["lateness_p99_ratio"])
+    out["lateness_p99_ratio_median"] = _med(out["lateness_p99_ratio"])
     for key in ("controller_cpu_us", "master_process_cpu_us_per_cycle"):
-        out[f"{key}_delta"] = [delta(b, a, key) for a, b in zip(offs, ons)]
-        out[f"{key}_delta_median"] = med(out[f"{key}_delta"])
+        out[f"{key}_delta"] = [_delta(b.get(key), a.get(key)) for a, b in zip(offs, ons)]
+        out[f"{key}_delta_median"] = _med(out[f"{key}_delta"])
     out["lateness_p99_us_off"] = [a.get("lateness_p99_us") for a in offs]
     out["lateness_p99_us_on"] = [b.get("lateness_p99_us") for b in ons]
     return out
