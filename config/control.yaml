@@ -38,6 +38,7 @@ control:
     estimator: fast               # fast: bounds follow the load estimate | conservative: fixed
     nominal_dynamics: true        # M0, C0, G0 of the desired motion in u1 (eqs. 16-18, 26)
     robust_term: true             # the Lyapunov robust term u2 (eq. 27)
+    velocity_bandwidth_hz: null   # this law's leg velocity filter; null: control.velocity_filter
   rjsc:
     kp: [1.5, 1.5, 1.5, 1.5, 1.5, 1.5]        # N/mm
     kv: [0.1, 0.1, 0.1, 0.1, 0.1, 0.1]        # N s/mm
@@ -47,6 +48,7 @@ control:
     rho_e_n_per_m: 100000.0
     actuator_inertia: true        # include the cylinder's own reflected rotor inertia m_a y_ddot_r
     layer_gain_fraction: 1.4
+    velocity_bandwidth_hz: null   # this law's leg velocity filter; null: control.velocity_filter
   pid:
     # Tuned by tools/tune_pid.py on the virtual rig over CAN, 2026-12-14 (docs/control.md section
     # 9), from the paper's 100 / 10 / 5: cost (max over the six motions of max|error| / paper
@@ -57,6 +59,7 @@ control:
     kd: [10.0, 10.0, 10.0, 10.0, 10.0, 10.0]        # N s/mm (paper 5; 14.1 is unstable)
     integral_limit_n: 300.0       # anti-windup: |Ki integral| clamped; no integration when saturated
     s1: [10.0, 10.0, 10.0, 10.0, 10.0, 10.0]        # 1/s, s = e_dot + S1 e of its friction estimator
+    velocity_bandwidth_hz: null   # this law's leg velocity filter; null: control.velocity_filter
   # Command limits: the cylinder's peak force (peak torque * 2 pi / lead) times this fraction.
   force_fraction: 1.0
   # Workspace check of a desired motion before anything moves.

@@ -335,7 +335,10 @@ def test_rjsc_by_hand(cfg, model):
 
 def test_pid_by_hand_and_anti_windup(cfg, model):
     tab = synthetic_table(n=4000)
-    paper = load_config(sets=pid_overrides({"kp": 100.0, "ki": 10.0, "kd": 5.0}))
+    # the paper's gains, the integral limit of before, and the shared filter (its own: null)
+    paper = load_config(sets=pid_overrides({"kp": 100.0, "ki": 10.0, "kd": 5.0})
+                        + ["control.pid.integral_limit_n=300",
+                           "control.pid.velocity_bandwidth_hz=null"])
     ctrl = PIDJSC.from_config(paper, model)
     ctrl.reset(tab, y0=tab.y_d[0])
     e = np.array([1e-4, -1e-4, 0.0, 0.0, 2e-4, 0.0])
@@ -353,6 +356,28 @@ def test_pid_by_hand_and_anti_windup(cfg, model):
     for k in range(1, 4000):
         ctrl.update(k, tab.y_d[k] + big)
     assert np.allclose(ctrl.ki * ctrl.integral, -300.0)
+
+
+def test_a_laws_own_velocity_filter_replaces_the_shared_one(cfg, model):
+    """control.<law>.velocity_bandwidth_hz: PIDJSC ships its own (tuned with its gains), the
+    robust laws null (the shared control.velocity_filter.bandwidth_hz); bad values are one line."""
+    from stewart_hil.errors import ConfigError
+
+    pid = load_config(sets=["control.pid.velocity_bandwidth_hz=120"])
+    assert PIDJSC.from_config(pid, model).filter.bandwidth_hz == 120.0
+    assert RJTSC.from_config(pid, model).filter.bandwidth_hz == BW
+    assert RJSC.from_config(pid, model).filter.bandwidth_hz == BW
+    shared = load_config(sets=["control.pid.velocity_bandwidth_hz=null",
+                               "control.velocity_filter.bandwidth_hz=90"])
+    assert PIDJSC.from_config(shared, model).filter.bandwidth_hz == 90.0
+    mine = load_config(sets=["control.rjtsc.velocity_bandwidth_hz=200"])
+    assert RJTSC.from_config(mine, model).filter.bandwidth_hz == 200.0
+    assert RJSC.from_config(mine, model).filter.bandwidth_hz == BW
+    with pytest.raises(ConfigError, match="control.rjsc.velocity_bandwidth_hz: expected a "
+                                          "number or null"):
+        load_config(sets=["control.rjsc.velocity_bandwidth_hz=fast"])
+    with pytest.raises(ConfigError, match="control.pid.velocity_bandwidth_hz: out of range"):
+        load_config(sets=["control.pid.velocity_bandwidth_hz=0"])
 
 
 def test_pid_conditional_integration_when_saturated(cfg, model):

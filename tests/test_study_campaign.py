@@ -129,6 +129,34 @@ def test_a_resume_with_another_configuration_is_refused(study, base_cfg, motion)
                      seed=SEED, controllers=CONTROLLERS, motions=(str(motion),))
 
 
+def test_a_change_of_one_laws_own_settings_refuses_only_that_laws_runs(study, motion, tmp_path):
+    """The store was made with the default PIDJSC gains: with other PIDJSC defaults (a copy of
+    config/ whose control.yaml has another PID kp) it still gives RJTSC's runs (nothing runs
+    again), and refuses PIDJSC's, naming the key."""
+    import shutil
+
+    import yaml
+
+    from stewart_hil.config.loader import config_dir
+    from stewart_hil.errors import ConfigError
+
+    out, _, _, _ = study
+    root = tmp_path / "config"
+    shutil.copytree(config_dir(), root)
+    tree = yaml.safe_load((root / "control.yaml").read_text())
+    tree["control"]["pid"]["kp"] = [500.0] * 6
+    (root / "control.yaml").write_text(yaml.safe_dump(tree))
+    other = load_config(sets=list(SHORT_SETS), root=root)
+    assert other["control"]["pid"]["kp"] == [500.0] * 6
+    ev, _ = run_campaign(other, out, rigs=2, seed=SEED, controllers=("RJTSC",),
+                         motions=(str(motion),))
+    assert (ev.ran, ev.skipped) == (0, 2)
+    with pytest.raises(ConfigError, match=r"another configuration \(it differs at "
+                                          r"control\.pid\.kp\)"):
+        run_campaign(other, out, rigs=2, seed=SEED, controllers=CONTROLLERS,
+                     motions=(str(motion),))
+
+
 def test_any_rig_can_be_re_run_by_hand(study, motion, tmp_path):
     out, _, _, _ = study
     with Store(out) as st:

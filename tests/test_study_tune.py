@@ -2,8 +2,8 @@
 problem: two rigs, three trials of PIDJSC on a very short motion (a cycle limit as a guard),
 the margins, the tuned file; the same call again runs nothing; more trials continue the study,
 a trial a kill left running first; and the margin check rejects a gain set known to be unstable
-at x2 (the shipped PIDJSC: kd at about 80 % of its sampled-loop limit, its later margins then
-not run) and accepts a safe one."""
+at x2 (the PIDJSC shipped before the tuned gains: kd at about 80 % of its sampled-loop limit,
+its later margins then not run) and accepts a safe one."""
 
 from __future__ import annotations
 
@@ -38,8 +38,10 @@ trajectory:
 CFG_SETS = ["rig.initial_pose=[0, 0, 0, 0, 0, 0]"]
 RUN_SETS = ("run.move_to_start_s=0.1", "run.stop_ramp_s=0.1")
 MAX_CYCLES = 2000
-SHIPPED_PID = {"kp": 800.0, "ki": 10.0, "kd": 10.0, "integral_limit_n": 300.0,
-               "bandwidth_hz": 150.0}
+#: the PIDJSC gains shipped before the tuned ones (tools/tune_pid.py on one rig): kd 10 is at
+#: 80 % of the sampled loop's limit, so x2 is beyond it
+OLD_PID = {"kp": 800.0, "ki": 10.0, "kd": 10.0, "integral_limit_n": 300.0,
+           "bandwidth_hz": 150.0}
 PAPER_PID = {"kp": 100.0, "ki": 10.0, "kd": 5.0, "integral_limit_n": 300.0,
              "bandwidth_hz": 150.0}
 
@@ -59,9 +61,12 @@ def motion(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def cfg():
-    # the study starts from the paper's PID gains (trial 0 is the configured gains)
+    # the study starts from the paper's PID gains (trial 0 is the configured gains), with the
+    # shared filter's bandwidth and the integral limit of before the tuned defaults
     return load_config(sets=CFG_SETS + [f"control.pid.{k}=[{v}, {v}, {v}, {v}, {v}, {v}]"
-                                        for k, v in (("kp", 100.0), ("kd", 5.0))])
+                                        for k, v in (("kp", 100.0), ("ki", 10.0), ("kd", 5.0))]
+                       + ["control.pid.integral_limit_n=300",
+                          "control.pid.velocity_bandwidth_hz=150"])
 
 
 def _tune(cfg, out, motion, trials, candidates=3, command="pytest"):
@@ -110,7 +115,7 @@ def test_the_procedure_end_to_end_then_resume_and_continue(local_ray, cfg, motio
     # the tuned file: the law's keys only, the accepted gains exactly, its provenance
     text = (out / "pidjsc.yaml").read_text()
     tree = yaml.safe_load(text)
-    assert set(tree) == {"control"} and set(tree["control"]) == {"pid", "velocity_filter"}
+    assert set(tree) == {"control"} and set(tree["control"]) == {"pid"}      # its filter too
     loaded = load_config(out / "pidjsc.yaml")
     for p in tune.SPACES["PIDJSC"]:
         v = tune._get(loaded, p.key)
@@ -155,16 +160,16 @@ def test_the_margin_check_rejects_a_gain_set_unstable_at_x2_and_accepts_a_safe_o
     with Store(out) as store, ExitStack() as stack:
         train = tune.training_rigs(cfg, hw, 4, 1, out, store)
         engine = tune._Engine(store, stack, None, None, dict(cfg["study"]))
-        shipped = tune.candidate_margins(st, train, SHIPPED_PID, cfg, engine, lambda line: None)
+        old = tune.candidate_margins(st, train, OLD_PID, cfg, engine, lambda line: None)
         paper = tune.candidate_margins(st, train, PAPER_PID, cfg, engine, lambda line: None)
-    assert "skipped" not in shipped                     # it runs, unperturbed, to the end
-    x2 = shipped["margins"]["gains_x2"]
+    assert "skipped" not in old                         # it runs, unperturbed, to the end
+    x2 = old["margins"]["gains_x2"]
     assert x2["passed"] is False and x2["runs"] == 1
     assert "safe stop" in x2["failed"][0]               # kd 20: beyond the sampled-loop limit
-    assert shipped["accepted"] is False
+    assert old["accepted"] is False
     # the gains x2 stage rejects the candidate: the other margins are not run
     assert tune.MARGIN_STAGES[0] == ("gains_x2",)
-    assert all(shipped["margins"][n]["passed"] is None for n in tune.MARGINS[1:])
+    assert all(old["margins"][n]["passed"] is None for n in tune.MARGINS[1:])
     assert paper["accepted"] is True
     assert all(paper["margins"][n]["passed"] is True for n in tune.MARGINS)
 

@@ -13,6 +13,7 @@ import pytest
 
 from stewart_hil.cli import main
 from stewart_hil.config import load_config
+from stewart_hil.errors import ConfigError
 from stewart_hil.study import tune
 from stewart_hil.study.uncertainty import draw
 
@@ -60,7 +61,7 @@ def test_each_space_holds_the_configured_gains_and_makes_valid_configurations(cf
     assert len(set(names)) == len(names)
     start = tune.configured_gains(cfg, law)
     for p in space:
-        v = tune._get(cfg, p.key)
+        v = tune.configured(cfg, p.key)
         v = v[0] if isinstance(v, list) else v
         assert p.low < v < p.high, f"{law} {p.name}: the configured {v} is outside the range"
         assert start[p.name] == v
@@ -222,6 +223,9 @@ BAD = [
       "rol", "--out", "{d}"], "--motions: rol"),
     (["tune", "--controller", "RJTSC", "--rigs", "1", "--trials", "1", "--set",
       "control.rjtsc.kq=1", "--out", "{d}"], "control.rjtsc.kq"),
+    (["tune", "--controller", "RJTSC", "--rigs", "1", "--trials", "1", "--set",
+      "control.rjtsc.velocity_bandwidth_hz=100", "--out", "{d}"],
+     "control.rjtsc.velocity_bandwidth_hz: is set, so the shared"),
     (["tune", "report"], "DIR"),
     (["tune", "report", "{d}"], "no tuning store"),
 ]
@@ -237,6 +241,35 @@ def test_a_bad_input_is_one_line_and_exit_2_before_anything_runs(tmp_path, capsy
     assert len(err.splitlines()) == 1 and err.startswith("stewart-hil tune: "), err
     assert names.replace("{d}", str(d)) in err
     assert not d.exists()                      # nothing was created
+
+
+def test_a_tunings_fingerprint_reads_its_own_law_and_an_older_one_is_migrated(tmp_path):
+    """A tuning's fingerprint leaves out the other laws' own sections (a change of PIDJSC's
+    defaults leaves an RJTSC study valid); a study made when it held the whole
+    configuration's hash continues when that hash matches, and is refused otherwise."""
+    from stewart_hil.study.campaign import config_hash, law_config
+
+    a = load_config().to_dict()
+    b = load_config(sets=["control.pid.kp=[5, 5, 5, 5, 5, 5]"]).to_dict()
+    assert config_hash(law_config(a, "RJTSC")) == config_hash(law_config(b, "RJTSC"))
+    assert config_hash(law_config(a, "PIDJSC")) != config_hash(law_config(b, "PIDJSC"))
+    assert "pid" not in law_config(a, "RJSC")["control"] and "rjsc" in law_config(a, "RJSC")[
+        "control"] and "pid" in a["control"]                   # the input is not changed
+
+    class Study:
+        user_attrs: dict = {}
+
+    fp = {"controller": "RJTSC", "config_hash": "new"}
+    path = tmp_path / "tune.sqlite"
+    Study.user_attrs = {"settings": {**fp, "config_hash": "whole"}}
+    assert tune._check_resume(Study, fp, path, "whole") is True
+    with pytest.raises(ConfigError, match="holds a tuning with other settings \\(config_hash"):
+        tune._check_resume(Study, fp, path, "changed")
+    Study.user_attrs = {"settings": fp}
+    assert tune._check_resume(Study, fp, path, "whole") is False
+    Study.user_attrs = {"settings": {**fp, "seed": 2, "config_hash": "whole"}}
+    with pytest.raises(ConfigError, match="other settings"):
+        tune._check_resume(Study, fp, path, "whole")
 
 
 def test_a_store_that_is_not_a_tuning_store_is_one_line(tmp_path, capsys):

@@ -211,12 +211,35 @@ def test_a_late_key_leaves_a_committed_store_keyed_as_it_was(monkeypatch):
 
     root = Path(__file__).resolve().parents[1]
     with Store(root / "docs" / "results") as store:
-        committed = store.meta()["config_hash"]
-    a = load_config()
+        meta = store.meta()
+    # the store was made with the PIDJSC gains shipped before the tuned ones: with every other
+    # default as it was, it is the same configuration for every law but PIDJSC
+    old_pid = ["control.pid.kp=[800, 800, 800, 800, 800, 800]",
+               "control.pid.ki=[10, 10, 10, 10, 10, 10]", "control.pid.kd=[10, 10, 10, 10, 10, 10]",
+               "control.pid.integral_limit_n=300", "control.pid.velocity_bandwidth_hz=null"]
+    a = load_config(sets=old_pid)
     assert "spin_adaptive" in a["run"]
-    assert runs_hash(a) == committed
-    assert runs_hash(load_config(sets=["run.spin_adaptive=false"])) == committed
+    assert runs_hash(a) == meta["config_hash"]
+    assert runs_hash(load_config(sets=[*old_pid, "run.spin_adaptive=false"])) == \
+        meta["config_hash"]
     assert "spin_adaptive" not in campaign.runs_config(a)["run"]
+    # other PIDJSC defaults: nothing stale for RJTSC and RJSC, PIDJSC's own keys for PIDJSC
+    now = campaign.runs_config(load_config(sets=[
+        f"control.pid.{k}=[{v}, {v}, {v}, {v}, {v}, {v}]" for k, v in (("kp", 3), ("ki", 2),
+                                                                        ("kd", 1))]
+        + ["control.pid.integral_limit_n=30", "control.pid.velocity_bandwidth_hz=99"]))
+    assert campaign.stale_keys(meta["config"], now, [plain("RJTSC"), plain("RJSC")]) == []
+    assert campaign.stale_keys(meta["config"], now, [plain("PIDJSC")]) == [
+        "control.pid.integral_limit_n", "control.pid.kd", "control.pid.ki", "control.pid.kp",
+        "control.pid.velocity_bandwidth_hz"]
+    # a variant that sets a changed key itself does not read its default
+    v = parse_variant("P=PIDJSC+control.pid.kp=[1, 1, 1, 1, 1, 1]+control.pid.ki=[1, 1, 1, 1, "
+                      "1, 1]+control.pid.kd=[1, 1, 1, 1, 1, 1]+control.pid.integral_limit_n=1")
+    assert campaign.stale_keys(meta["config"], now, [v]) == ["control.pid.velocity_bandwidth_hz"]
+    # a shared key is stale for every law
+    shared = campaign.runs_config(load_config(sets=["control.friction.sign_band_mps=0.001"]))
+    assert "control.friction.sign_band_mps" in campaign.stale_keys(meta["config"], shared,
+                                                                   [plain("RJTSC")])
     # a feature key left out only at its "as before" value
     tree = json.loads(json.dumps(a.to_dict()))
     shipped = tree["control"]["pid"]["kd"]

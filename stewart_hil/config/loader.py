@@ -271,6 +271,7 @@ class Rule:
     choices: tuple[Any, ...] | None = None
     any_length: bool = False   # a list whose length may differ from its default
     any_type: bool = False     # skip type inference (free-form, e.g. fit statistics)
+    nullable: bool = False     # null is allowed whatever the default (it means "not set")
 
 
 _KNOWN_KEYS_CACHE: list[str] = []
@@ -357,6 +358,8 @@ def validate_tree(value: Any, default: Any, key: str, sources: dict[str, str], f
         _check_finite_tree(value, src, key)
         return value
     if value is None and default is not None:
+        if rule is not None and rule.nullable:
+            return None
         raise ConfigError(src, key, "missing key (no value given)")
     if isinstance(default, dict):
         if not isinstance(value, dict):
@@ -384,6 +387,11 @@ def validate_tree(value: Any, default: Any, key: str, sources: dict[str, str], f
                               rules) for i, v in enumerate(value)]
     if default is None:
         _check_finite_tree(value, src, key)
+        if rule is not None and rule.nullable and value is not None:
+            if not _is_num(value):     # a number that may be null (not set)
+                raise ConfigError(src, key, f"expected a number or null, got "
+                                            f"{_type_name(value)} {value!r}")
+            value = float(value)
         _check_range(value, rule, src, key)
         return value
     if isinstance(default, bool):

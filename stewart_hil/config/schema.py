@@ -177,6 +177,7 @@ RULES: dict[str, Rule] = {
     "control.units.*": Rule(gt=0.0, le=1.0),
     "control.velocity_filter.kind": Rule(choices=("alpha_beta", "difference")),
     "control.velocity_filter.bandwidth_hz": Rule(gt=0.0, le=1e4),
+    "control.*.velocity_bandwidth_hz": Rule(gt=0.0, le=1e4, nullable=True),
     "control.friction.velocity": Rule(choices=("desired", "measured")),
     "control.friction.sign_band_mps": Rule(ge=0.0, le=1.0),
     "control.friction.load_range_n.*": Rule(ge=0.0, le=1e6),

@@ -278,7 +278,7 @@ class RJTSC(_Robust):
 
     @staticmethod
     def from_config(cfg: "Config", model: "Model | None" = None) -> "RJTSC":
-        ctx = context_from_config(cfg, model)
+        ctx = context_from_config(cfg, model, "rjtsc")
         return RJTSC(ctx, RobustSettings.from_config(cfg, "rjtsc", ctx))
 
     def _reset_law(self) -> None:
@@ -358,7 +358,7 @@ class RJSC(_Robust):
 
     @staticmethod
     def from_config(cfg: "Config", model: "Model | None" = None) -> "RJSC":
-        ctx = context_from_config(cfg, model)
+        ctx = context_from_config(cfg, model, "rjsc")
         return RJSC(ctx, RobustSettings.from_config(cfg, "rjsc", ctx))
 
     def _law(self, k: int, tab: "Table", vf: F64) -> None:
@@ -403,7 +403,7 @@ class PIDJSC(Controller):
 
     @staticmethod
     def from_config(cfg: "Config", model: "Model | None" = None) -> "PIDJSC":
-        ctx = context_from_config(cfg, model)
+        ctx = context_from_config(cfg, model, "pid")
         return PIDJSC(ctx, PIDSettings.from_config(cfg, ctx))
 
     def _reset_law(self) -> None:

@@ -94,8 +94,12 @@ def friction_law_from_config(cfg: "Config") -> FrictionLaw:
     return _law(fr)
 
 
-def context_from_config(cfg: "Config", model: "Model | None" = None) -> ControlContext:
-    """The shared context: nominal model (with reflected rotor inertia), limits, fair start."""
+def context_from_config(cfg: "Config", model: "Model | None" = None,
+                        section: str | None = None) -> ControlContext:
+    """The shared context: nominal model (with reflected rotor inertia), limits, fair start.
+    ``section``: the law's own section (``rjtsc``, ``rjsc``, ``pid``), whose
+    ``velocity_bandwidth_hz``, when set (not null), replaces the shared
+    ``control.velocity_filter.bandwidth_hz`` for that law."""
     from stewart_hil.model import Model, inverse_kinematics, joint_space_terms
     from stewart_hil.units import Scaling
 
@@ -119,6 +123,8 @@ def context_from_config(cfg: "Config", model: "Model | None" = None) -> ControlC
                         f"[{lo:g}, {hi:g}]")
     u = c["units"]
     vf = c["velocity_filter"]
+    own = c[section].get("velocity_bandwidth_hz") if section is not None else None
+    bandwidth = float(vf["bandwidth_hz"] if own is None else own)
     return ControlContext(
         period_s=float(cfg["run"]["period_s"]),
         force_limit_n=f_peak * c["force_fraction"],
@@ -132,7 +138,7 @@ def context_from_config(cfg: "Config", model: "Model | None" = None) -> ControlC
         initial_fv_nspm=np.broadcast_to(np.asarray(law.viscous_ns_per_m, float), (6,)).copy(),
         home_legs_m=inverse_kinematics(model, home).lengths.copy(),
         filter_kind=vf["kind"],
-        filter_bandwidth_hz=vf["bandwidth_hz"],
+        filter_bandwidth_hz=bandwidth,
         friction_velocity=c["friction"]["velocity"],
         sign_band_mps=c["friction"]["sign_band_mps"],
         gain_length_m=u["gain_length_m"],

@@ -141,6 +141,10 @@ LATE_KEYS: dict[str, Any] = {
     "run.spin_adaptive": ANY,           # the real-time pacer's spin (docs/runtime.md)
     "run.spin_tolerance_s": ANY,        # the real-time pacer's spin (docs/runtime.md)
     "can.burst": ANY,                   # frames grouped into datagrams, not changed (runtime.md)
+    # a law's own velocity filter (null: the shared control.velocity_filter.bandwidth_hz)
+    "control.rjtsc.velocity_bandwidth_hz": None,
+    "control.rjsc.velocity_bandwidth_hz": None,
+    "control.pid.velocity_bandwidth_hz": None,
 }
 
 
@@ -169,6 +173,60 @@ def config_hash(data: Any) -> str:
 #: sections that say how campaigns and tunings are run and reported, not what a run does: a
 #: store's fingerprint leaves them out (a new report bound or tuning setting keeps its rows)
 NOT_IN_RUNS = ("study", "tune")
+
+
+#: each law's own settings, ``control.<section>``, read by that law alone (every other key is
+#: shared): a store's check on resume leaves out the own sections of laws the call does not run
+#: (:func:`stale_keys`), and a tuning's fingerprint those of the other laws (:func:`law_config`)
+LAW_SECTIONS: dict[str, str] = {"RJTSC": "rjtsc", "RJSC": "rjsc", "PIDJSC": "pid"}
+
+
+def law_of_key(key: str) -> str | None:
+    """The law whose own section holds a dotted configuration key, or None (a shared key)."""
+    parts = key.split(".")
+    if len(parts) >= 2 and parts[0] == "control":
+        for law, section in LAW_SECTIONS.items():
+            if parts[1] == section:
+                return law
+    return None
+
+
+def law_config(data: dict[str, Any], law: str) -> dict[str, Any]:
+    """A configuration tree without the other laws' own sections (a copy): what one law's runs
+    read."""
+    out = json.loads(json.dumps(data, sort_keys=True, default=str))
+    control = out.get("control")
+    if isinstance(control, dict):
+        for other, section in LAW_SECTIONS.items():
+            if other != law:
+                control.pop(section, None)
+    return out
+
+
+def _sets_key(overrides: Sequence[str], key: str) -> bool:
+    """Whether one of the ``--set`` expressions sets ``key`` (or a section holding it)."""
+    for expr in overrides:
+        k = expr.partition("=")[0].strip()
+        if key == k or key.startswith(k + "."):
+            return True
+    return False
+
+
+def stale_keys(stored: Any, current: Any, variants: Sequence["Variant"]) -> list[str]:
+    """The dotted keys at which a store's runs were made with other settings than the runs of
+    ``variants`` would be now: every key where the two configurations differ, except one in the
+    own section of a law (:data:`LAW_SECTIONS`) that no variant of the call runs or that every
+    variant of that law sets itself. So a store stays valid for RJTSC when PIDJSC's default gains
+    change, and refuses PIDJSC's runs then."""
+    out: list[str] = []
+    for key in config_differences(stored, current):
+        law = law_of_key(key)
+        if law is not None:
+            mine = [v for v in variants if v.controller == law]
+            if all(_sets_key(v.overrides, key) for v in mine):   # none run it: True too
+                continue
+        out.append(key)
+    return out
 
 
 def runs_config(cfg: "Config") -> dict[str, Any]:
@@ -648,15 +706,24 @@ def run_campaign(cfg: "Config", out_dir: Path, *, rigs: int, seed: int,
     fingerprint = {"seed": int(seed), "config_hash": runs_hash(cfg)}
     with Store(out_dir) as store:
         meta = store.meta()
-        if meta and {k: meta.get(k) for k in fingerprint} != fingerprint:
-            what = f"seed {meta.get('seed')}" if meta.get("seed") != seed else \
-                "another configuration"
-            if meta.get("seed") == seed and isinstance(meta.get("config"), dict):
-                diff = config_differences(meta["config"], runs_config(cfg))
-                what += f" (it differs at {', '.join(diff[:3])}" + \
-                    (f" and {len(diff) - 3} more keys)" if len(diff) > 3 else ")")
-            raise ConfigError(str(store.path), "", f"holds a campaign of {what}; use another "
-                                                   f"--out, or the same --seed/--config/--set")
+        if meta:
+            # the runs this call asks for must read what the store's runs read: the configuration
+            # it was made with, less the own sections of laws this call does not run
+            # (stale_keys); a store without its configuration (none made so) compares hashes
+            if meta.get("seed") != seed:
+                what = f"seed {meta.get('seed')}"
+            elif isinstance(meta.get("config"), dict):
+                stale = stale_keys(meta["config"], runs_config(cfg), variants)
+                what = "" if not stale else \
+                    f"another configuration (it differs at {', '.join(stale[:3])}" + \
+                    (f" and {len(stale) - 3} more keys)" if len(stale) > 3 else ")")
+            else:
+                what = "" if meta.get("config_hash") == fingerprint["config_hash"] else \
+                    "another configuration"
+            if what:
+                raise ConfigError(str(store.path), "",
+                                  f"holds a campaign of {what}; use another --out, the same "
+                                  f"--seed/--config/--set, or a variant with the store's values")
         if not meta:
             store.set_meta({**fingerprint, "config": runs_config(cfg),
                             "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),

@@ -53,8 +53,8 @@ from typing import TYPE_CHECKING, Any, Callable, Sequence
 import numpy as np
 
 from stewart_hil.errors import ConfigError
-from stewart_hil.study.campaign import (CONTROLLERS, MOTIONS, RunSpec, code_version,
-                                        config_hash, evaluate)
+from stewart_hil.study.campaign import (CONTROLLERS, LAW_SECTIONS, MOTIONS, RunSpec,
+                                        code_version, config_hash, evaluate, law_config)
 
 if TYPE_CHECKING:
     from stewart_hil.config.loader import Config
@@ -74,7 +74,7 @@ TUNE_SETS: tuple[str, ...] = ("run.move_to_start_s=0.5",)
 HARDWARE_PROFILE = "hardware/akd-emulator.yaml"
 #: the law's file name (DIR/<law>.yaml, config/tuned/<law>.yaml) and configuration section
 LAW_FILES = {"RJTSC": "rjtsc", "RJSC": "rjsc", "PIDJSC": "pidjsc"}
-SECTIONS = {"RJTSC": "rjtsc", "RJSC": "rjsc", "PIDJSC": "pid"}
+SECTIONS = LAW_SECTIONS
 #: the margins, in the order they are checked and reported
 MARGINS = ("gains_x2", "delay_1_period", "rotor_inertia_x1.3", "rotor_inertia_x0.7",
            "hardware_2ms")
@@ -135,7 +135,9 @@ SPACES: dict[str, tuple[Param, ...]] = {
         Param("kd", "control.pid.kd", 0.1, 100.0, unit="N s/mm"),
         Param("integral_limit_n", "control.pid.integral_limit_n", 10.0, 3000.0, legs=False,
               unit="N"),
-        Param("bandwidth_hz", "control.velocity_filter.bandwidth_hz", 20.0, 600.0, legs=False,
+        # its own filter since the tuned gains became its defaults (the robust laws' studies
+        # searched the shared key and keep it: their own key is null, so the shared one acts)
+        Param("bandwidth_hz", "control.pid.velocity_bandwidth_hz", 20.0, 600.0, legs=False,
               unit="Hz"),
     ),
 }
@@ -148,12 +150,21 @@ def _get(cfg: "Config", key: str) -> Any:
     return node
 
 
+def configured(cfg: "Config", key: str) -> Any:
+    """The value a key of a search space has in a configuration: a law's own filter bandwidth
+    when null is the shared one (``control.velocity_filter.bandwidth_hz``)."""
+    v = _get(cfg, key)
+    if v is None and key.endswith(".velocity_bandwidth_hz"):
+        v = _get(cfg, "control.velocity_filter.bandwidth_hz")
+    return v
+
+
 def configured_gains(cfg: "Config", controller: str) -> dict[str, float]:
     """The law's configured gains as a point of its space: a six-leg list gives its first
     value, clipped into the parameter's range (the first trial of every study)."""
     out = {}
     for p in SPACES[controller]:
-        v = _get(cfg, p.key)
+        v = configured(cfg, p.key)
         v = float(v[0] if isinstance(v, list) else v)
         out[p.name] = float(min(max(v, p.low), p.high))
     return out
@@ -755,14 +766,26 @@ class _Engine:
         return ev
 
 
-def _check_resume(study: Any, fp: dict[str, Any], path: Path) -> None:
-    """A resumed study must be the same tuning: every setting of its fingerprint alike."""
+def _fp_hash(fp: dict[str, Any]) -> str:
+    return hashlib.sha256(json.dumps(fp, sort_keys=True).encode()).hexdigest()
+
+
+def _check_resume(study: Any, fp: dict[str, Any], path: Path,
+                  legacy_hash: str | None = None) -> bool:
+    """A resumed study must be the same tuning: every setting of its fingerprint alike. A study
+    made before the fingerprint left out the other laws' sections holds the hash of the whole
+    configuration (``legacy_hash``): if that matches, the configuration is the one it was made
+    with, and the study is to be given the current fingerprint (returns True)."""
     have = study.user_attrs.get("settings")
+    if have is not None and legacy_hash is not None and have != fp \
+            and have == {**fp, "config_hash": legacy_hash}:
+        return True
     if have is not None and have != fp:
         diff = sorted(k for k in set(have) | set(fp) if have.get(k) != fp.get(k))
         raise ConfigError(str(path), "",
                           f"holds a tuning with other settings ({', '.join(diff)}); use another "
                           f"--out, or the same --rigs/--seed/--motions/--config/--set")
+    return False
 
 
 def run_tune(cfg: "Config", out_dir: Path, *, controller: str, rigs: int, trials: int,
@@ -789,6 +812,10 @@ def run_tune(cfg: "Config", out_dir: Path, *, controller: str, rigs: int, trials
             raise ConfigError(opt, str(v), "must be >= 1")
     if seed < 0:
         raise ConfigError("--seed", str(seed), "must be >= 0")
+    own = f"control.{SECTIONS[controller]}.velocity_bandwidth_hz"
+    if _get(cfg, own) is not None and own not in {p.key for p in SPACES[controller]}:
+        raise cfg.error(own, "is set, so the shared control.velocity_filter.bandwidth_hz the "
+                             f"{controller} search tunes would not act: set it to null")
     out_dir = Path(out_dir)
     margins = margins or MarginSettings()
     if load_search and not margins.load_kg > 0:
@@ -798,18 +825,27 @@ def run_tune(cfg: "Config", out_dir: Path, *, controller: str, rigs: int, trials
     st = TuneSettings(controller, int(seed), int(rigs), tuning_motions(cfg, motions),
                       sets=tuple(sets), max_cycles=max_cycles, margins=margins,
                       load_search=bool(load_search))
-    fp = st.fingerprint(config_hash(cfg.to_dict()))
-    fp_hash = hashlib.sha256(json.dumps(fp, sort_keys=True).encode()).hexdigest()
+    # what the law's runs read: the configuration without the other laws' own sections, so a
+    # change of PIDJSC's defaults leaves an RJTSC tuning valid (campaign.law_config)
+    fp = st.fingerprint(config_hash(law_config(cfg.to_dict(), controller)))
+    fp_hash = _fp_hash(fp)
+    legacy = config_hash(cfg.to_dict())          # the fingerprint of studies made before that
     _optuna()                                   # installed, or one line
     res = TuneResult(out_dir, 0, 0, 0)
+    migrated = False
     if (out_dir / TUNE_STORE).exists():           # a resume: the same tuning, or one line
-        _check_resume(open_study(out_dir, controller, create=False), fp, out_dir / TUNE_STORE)
+        migrated = _check_resume(open_study(out_dir, controller, create=False), fp,
+                                 out_dir / TUNE_STORE, legacy)
     with Store(out_dir) as store, ExitStack() as stack:
         meta = store.meta()
-        if meta and meta.get("tune") != fp_hash:
+        if meta and meta.get("tune") != fp_hash and not (
+                migrated and meta.get("tune") == _fp_hash({**fp, "config_hash": legacy})):
             raise ConfigError(str(store.path), "", "holds another campaign or tuning: use "
                                                    "another --out")
         study = open_study(out_dir, controller, create=True)
+        if migrated:                              # the same configuration: the new fingerprint
+            study.set_user_attr("settings", fp)
+            store.set_meta({"tune": fp_hash, "config_hash": fp["config_hash"]})
         if not meta:
             store.set_meta({"tune": fp_hash, "seed": int(seed), "controller": controller,
                             "config_hash": fp["config_hash"], "created": time.strftime(
