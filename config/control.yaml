@@ -50,16 +50,18 @@ control:
     layer_gain_fraction: 1.4
     velocity_bandwidth_hz: null   # this law's leg velocity filter; null: control.velocity_filter
   pid:
-    # Tuned by tools/tune_pid.py on the virtual rig over CAN, 2026-12-14 (docs/control.md section
-    # 9), from the paper's 100 / 10 / 5: cost (max over the six motions of max|error| / paper
-    # bound, 1 period per motion) 1.666 -> 0.290 in 61 evaluations; on the full default
-    # comparison (2 periods) see docs/control.md section 9.
-    kp: [800.0, 800.0, 800.0, 800.0, 800.0, 800.0]  # N/mm (paper 100)
-    ki: [10.0, 10.0, 10.0, 10.0, 10.0, 10.0]        # N/(mm s) (paper 10; the search kept it)
-    kd: [10.0, 10.0, 10.0, 10.0, 10.0, 10.0]        # N s/mm (paper 5; 14.1 is unstable)
-    integral_limit_n: 300.0       # anti-windup: |Ki integral| clamped; no integration when saturated
+    # The gains `stewart-hil tune` accepted (trial 58 of 60, training seed 1, 4 rigs; the same
+    # procedure, cost and margins as every law: docs/tuning.md), = config/tuned/pidjsc.yaml: they
+    # meet all six margins (gains x2, one period of delay, rotor inertia x1.3 / x0.7, the 2 ms
+    # hardware period, +100 kg). The earlier 800 / 10 / 10 (tools/tune_pid.py on the default rig
+    # alone) failed four of the five nominal-load margins and are gone (issue 15; docs/control.md
+    # section 9). The paper's: 100 / 10 / 5.
+    kp: [332.68063615497533, 332.68063615497533, 332.68063615497533, 332.68063615497533, 332.68063615497533, 332.68063615497533]  # N/mm
+    ki: [0.8243230732187187, 0.8243230732187187, 0.8243230732187187, 0.8243230732187187, 0.8243230732187187, 0.8243230732187187]  # N/(mm s)
+    kd: [2.2296636687318396, 2.2296636687318396, 2.2296636687318396, 2.2296636687318396, 2.2296636687318396, 2.2296636687318396]  # N s/mm
+    integral_limit_n: 1890.2404720791528  # anti-windup: |Ki integral| clamped; none when saturated
     s1: [10.0, 10.0, 10.0, 10.0, 10.0, 10.0]        # 1/s, s = e_dot + S1 e of its friction estimator
-    velocity_bandwidth_hz: null   # this law's leg velocity filter; null: control.velocity_filter
+    velocity_bandwidth_hz: 130.1797089231729  # its own leg velocity filter (tuned with the gains)
   # Command limits: the cylinder's peak force (peak torque * 2 pi / lead) times this fraction.
   force_fraction: 1.0
   # Workspace check of a desired motion before anything moves.

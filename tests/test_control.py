@@ -380,6 +380,18 @@ def test_a_laws_own_velocity_filter_replaces_the_shared_one(cfg, model):
         load_config(sets=["control.pid.velocity_bandwidth_hz=0"])
 
 
+def test_the_default_pid_is_the_tuned_file(cfg, model):
+    """PIDJSC's defaults are config/tuned/pidjsc.yaml's gains (issue 15: the tuned gains that
+    meet every margin ship), its filter as PIDJSC's own key."""
+    tuned = load_config(Path(__file__).resolve().parents[1] / "config" / "tuned" / "pidjsc.yaml")
+    for key in ("kp", "ki", "kd", "integral_limit_n", "s1"):
+        assert cfg["control"]["pid"][key] == tuned["control"]["pid"][key], key
+    bw = tuned["control"]["velocity_filter"]["bandwidth_hz"]
+    assert cfg["control"]["pid"]["velocity_bandwidth_hz"] == bw
+    assert PIDJSC.from_config(cfg, model).filter.bandwidth_hz == bw
+    assert RJTSC.from_config(cfg, model).filter.bandwidth_hz == BW      # the others: shared
+
+
 def test_pid_conditional_integration_when_saturated(cfg, model):
     tab = synthetic_table(n=50)
     ctrl = PIDJSC.from_config(load_config(sets=["control.force_fraction=0.05"]), model)

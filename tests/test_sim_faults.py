@@ -15,8 +15,8 @@ from stewart_hil.runtime.sim import simulate
 
 from conftest import SHORT_ROLL
 
-#: the paper's PID gains (100 / 10 / 5): stable with the extra period of delay too (the shipped
-#: 800 / 10 / 10 is not: the tuner's margin check sees that)
+#: the paper's PID gains (100 / 10 / 5): stable with the extra period of delay too (the
+#: 800 / 10 / 10 shipped until 24 Dec 2026 is not: the tuner's margin check sees that)
 SETS = ["run.move_to_start_s=0.5", "run.stop_ramp_s=0.2", "can.commissioning=write",
         "control.pid.kp=[100, 100, 100, 100, 100, 100]", "control.pid.kd=[5, 5, 5, 5, 5, 5]"]
 DELAY = "faults.inject=delay:syncs=1,ids=0x201-0x206,dir=tx"

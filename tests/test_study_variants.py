@@ -223,11 +223,9 @@ def test_a_late_key_leaves_a_committed_store_keyed_as_it_was(monkeypatch):
     assert runs_hash(load_config(sets=[*old_pid, "run.spin_adaptive=false"])) == \
         meta["config_hash"]
     assert "spin_adaptive" not in campaign.runs_config(a)["run"]
-    # other PIDJSC defaults: nothing stale for RJTSC and RJSC, PIDJSC's own keys for PIDJSC
-    now = campaign.runs_config(load_config(sets=[
-        f"control.pid.{k}=[{v}, {v}, {v}, {v}, {v}, {v}]" for k, v in (("kp", 3), ("ki", 2),
-                                                                        ("kd", 1))]
-        + ["control.pid.integral_limit_n=30", "control.pid.velocity_bandwidth_hz=99"]))
+    # today's defaults (PIDJSC's tuned gains): nothing stale for RJTSC and RJSC, PIDJSC's own
+    # keys for PIDJSC
+    now = campaign.runs_config(load_config())
     assert campaign.stale_keys(meta["config"], now, [plain("RJTSC"), plain("RJSC")]) == []
     assert campaign.stale_keys(meta["config"], now, [plain("PIDJSC")]) == [
         "control.pid.integral_limit_n", "control.pid.kd", "control.pid.ki", "control.pid.kp",
