@@ -78,3 +78,14 @@ PIDJSC-tuned-load:
   include: ../../config/tuned/pidjsc.yaml
   set: [rig.load_step.at_s=6.0]
   note: tuned PIDJSC, +100 kg at 6 s
+# The re-tune with the load change in the search (docs/tuning.md "(e)": --load-margin 100
+# --load-in-search, the same seed, rigs, motions and budget), on the same held-out rigs.
+RJTSC-retuned:
+  controller: RJTSC
+  include: ../../config/tuned/rjtsc-load.yaml
+  note: RJTSC re-tuned with the +100 kg load change in the search (config/tuned/rjtsc-load.yaml)
+RJTSC-retuned-load:
+  controller: RJTSC
+  include: ../../config/tuned/rjtsc-load.yaml
+  set: [rig.load_step.at_s=6.0]
+  note: re-tuned RJTSC, +100 kg at 6 s
