@@ -94,6 +94,14 @@ def friction_law_from_config(cfg: "Config") -> FrictionLaw:
     return _law(fr)
 
 
+def velocity_bandwidth_hz(cfg: "Config", section: str | None) -> float:
+    """A law's leg velocity filter bandwidth: its own ``control.<section>.velocity_bandwidth_hz``
+    when set (not null), else the shared ``control.velocity_filter.bandwidth_hz``."""
+    c = cfg["control"]
+    own = c[section].get("velocity_bandwidth_hz") if section is not None else None
+    return float(c["velocity_filter"]["bandwidth_hz"] if own is None else own)
+
+
 def context_from_config(cfg: "Config", model: "Model | None" = None,
                         section: str | None = None) -> ControlContext:
     """The shared context: nominal model (with reflected rotor inertia), limits, fair start.
@@ -123,8 +131,6 @@ def context_from_config(cfg: "Config", model: "Model | None" = None,
                         f"[{lo:g}, {hi:g}]")
     u = c["units"]
     vf = c["velocity_filter"]
-    own = c[section].get("velocity_bandwidth_hz") if section is not None else None
-    bandwidth = float(vf["bandwidth_hz"] if own is None else own)
     return ControlContext(
         period_s=float(cfg["run"]["period_s"]),
         force_limit_n=f_peak * c["force_fraction"],
@@ -138,7 +144,7 @@ def context_from_config(cfg: "Config", model: "Model | None" = None,
         initial_fv_nspm=np.broadcast_to(np.asarray(law.viscous_ns_per_m, float), (6,)).copy(),
         home_legs_m=inverse_kinematics(model, home).lengths.copy(),
         filter_kind=vf["kind"],
-        filter_bandwidth_hz=bandwidth,
+        filter_bandwidth_hz=velocity_bandwidth_hz(cfg, section),
         friction_velocity=c["friction"]["velocity"],
         sign_band_mps=c["friction"]["sign_band_mps"],
         gain_length_m=u["gain_length_m"],

@@ -153,10 +153,11 @@ def _get(cfg: "Config", key: str) -> Any:
 def configured(cfg: "Config", key: str) -> Any:
     """The value a key of a search space has in a configuration: a law's own filter bandwidth
     when null is the shared one (``control.velocity_filter.bandwidth_hz``)."""
-    v = _get(cfg, key)
-    if v is None and key.endswith(".velocity_bandwidth_hz"):
-        v = _get(cfg, "control.velocity_filter.bandwidth_hz")
-    return v
+    if key.endswith(".velocity_bandwidth_hz"):
+        from stewart_hil.control.settings import velocity_bandwidth_hz
+
+        return velocity_bandwidth_hz(cfg, key.split(".")[1])
+    return _get(cfg, key)
 
 
 def configured_gains(cfg: "Config", controller: str) -> dict[str, float]:
