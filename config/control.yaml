@@ -15,7 +15,11 @@ control:
   # synchronous torque: the target latched after SYNC k acts from SYNC k+1). Used for the
   # sampled-loop limit of the robust term's layer gain (stewart_hil/control/stability.py).
   actuation_delay_cycles: 1
-  # The friction estimators (fast: RJTSC; conservative: RJSC, PIDJSC) share these.
+  # The friction estimators (fast: RJTSC; conservative: RJSC, PIDJSC) share these. A law's own
+  # control.<law>.gamma1/gamma2 and velocity_bandwidth_hz (null: these) replace them for that law;
+  # which wins when both are given: a value set beyond these default files (a user file, its
+  # includes, --set) wins over a default, whichever key holds it; between two of the same level
+  # the law's own key wins (docs/control.md, "A law's own settings").
   friction:
     velocity: desired             # desired | measured: velocity in sgn(.) and Y_dot of u1 and (13)-(14)
     sign_band_mps: 0.0005         # smooth sign sat(v / band) within +-band; 0 = hard sign
@@ -39,6 +43,8 @@ control:
     nominal_dynamics: true        # M0, C0, G0 of the desired motion in u1 (eqs. 16-18, 26)
     robust_term: true             # the Lyapunov robust term u2 (eq. 27)
     velocity_bandwidth_hz: null   # this law's leg velocity filter; null: control.velocity_filter
+    gamma1: null                  # this law's adaptation rates; null: control.friction's
+    gamma2: null
   rjsc:
     kp: [1.5, 1.5, 1.5, 1.5, 1.5, 1.5]        # N/mm
     kv: [0.1, 0.1, 0.1, 0.1, 0.1, 0.1]        # N s/mm
@@ -49,6 +55,8 @@ control:
     actuator_inertia: true        # include the cylinder's own reflected rotor inertia m_a y_ddot_r
     layer_gain_fraction: 1.4
     velocity_bandwidth_hz: null   # this law's leg velocity filter; null: control.velocity_filter
+    gamma1: null                  # this law's adaptation rates; null: control.friction's
+    gamma2: null
   pid:
     # The gains `stewart-hil tune` accepted (trial 58 of 60, training seed 1, 4 rigs; the same
     # procedure, cost and margins as every law: docs/tuning.md), = config/tuned/pidjsc.yaml: they
@@ -62,6 +70,8 @@ control:
     integral_limit_n: 1890.2404720791528  # anti-windup: |Ki integral| clamped; none when saturated
     s1: [10.0, 10.0, 10.0, 10.0, 10.0, 10.0]        # 1/s, s = e_dot + S1 e of its friction estimator
     velocity_bandwidth_hz: 130.1797089231729  # its own leg velocity filter (tuned with the gains)
+    gamma1: null                  # its estimator's adaptation rates; null: control.friction's
+    gamma2: null
   # Command limits: the cylinder's peak force (peak torque * 2 pi / lead) times this fraction.
   force_fraction: 1.0
   # Workspace check of a desired motion before anything moves.

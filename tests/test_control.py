@@ -380,6 +380,57 @@ def test_a_laws_own_velocity_filter_replaces_the_shared_one(cfg, model):
         load_config(sets=["control.pid.velocity_bandwidth_hz=0"])
 
 
+def test_a_laws_own_adaptation_rates_and_which_key_wins(cfg, model, tmp_path):
+    """control.<law>.gamma1/gamma2 (null: control.friction's) and the precedence of
+    settings.law_value: a value set beyond the default files wins over a default, whichever key
+    holds it; between two of the same level the law's own key wins."""
+    import shutil
+
+    from stewart_hil.config.loader import Config, config_dir
+    from stewart_hil.errors import ConfigError
+
+    def rates(c):
+        return {law.__name__: law.from_config(c, model).ctx.gamma1[0]
+                for law in (RJTSC, RJSC, PIDJSC)}
+
+    shared = cfg["control"]["friction"]["gamma1"][0]
+    assert rates(cfg) == {"RJTSC": shared, "RJSC": shared, "PIDJSC": shared}
+    own = load_config(sets=["control.rjtsc.gamma1=[2, 2, 2, 2, 2, 2]"])
+    assert rates(own) == {"RJTSC": 2.0, "RJSC": shared, "PIDJSC": shared}
+    # a default configuration in which RJTSC holds its own rate (as a shipped tuning would)
+    root = tmp_path / "config"
+    shutil.copytree(config_dir(), root)
+    text = (root / "control.yaml").read_text()
+    assert text.count("    gamma1: null") == 3
+    (root / "control.yaml").write_text(text.replace("    gamma1: null",
+                                                    "    gamma1: [3, 3, 3, 3, 3, 3]", 1))
+    d = load_config(root=root)
+    assert rates(d) == {"RJTSC": 3.0, "RJSC": shared, "PIDJSC": shared}   # both defaults: own
+    user = load_config(sets=["control.friction.gamma1=[4, 4, 4, 4, 4, 4]"], root=root)
+    assert rates(user) == {"RJTSC": 4.0, "RJSC": 4.0, "PIDJSC": 4.0}      # set beats default
+    f = tmp_path / "variant.yaml"
+    f.write_text("control: {friction: {gamma1: [4, 4, 4, 4, 4, 4]}}\n")
+    assert rates(load_config(f, root=root))["RJTSC"] == 4.0               # a file's too
+    both = load_config(f, ["control.rjtsc.gamma1=[5, 5, 5, 5, 5, 5]"], root=root)
+    assert rates(both) == {"RJTSC": 5.0, "RJSC": 4.0, "PIDJSC": 4.0}      # same level: own
+    one_leg = load_config(sets=["control.friction.gamma1.2=6"], root=root)
+    assert RJTSC.from_config(one_leg, model).ctx.gamma1[2] == 6.0         # a key under it too
+    assert rates(Config(d.to_dict(), {}, root))["RJTSC"] == 3.0           # no sources: defaults
+    # the filter bandwidth follows the same rule: PIDJSC's own default yields to a set shared one
+    bw = load_config(sets=["control.velocity_filter.bandwidth_hz=90"])
+    assert PIDJSC.from_config(bw, model).filter.bandwidth_hz == 90.0
+    assert PIDJSC.from_config(cfg, model).filter.bandwidth_hz == cfg["control"]["pid"][
+        "velocity_bandwidth_hz"]
+    for bad, what in (("[1, 2]", "expected a list of 6 numbers or null"),
+                      ("[1, 1, 1, 1, 1, 0]", "control.rjsc.gamma2.5: out of range"),
+                      ("[1, 1, 1, 1, 1, x]", "control.rjsc.gamma2.5: expected a number"),
+                      ("fast", "expected a list of 6 numbers or null")):
+        with pytest.raises(ConfigError, match=what.replace("[", r"\[")):
+            load_config(sets=[f"control.rjsc.gamma2={bad}"])
+    with pytest.raises(ConfigError, match="control.friction.gamma1: missing key"):
+        load_config(sets=["control.friction.gamma1=null"])     # the shared one stays required
+
+
 def test_the_default_pid_is_the_tuned_file(cfg, model):
     """PIDJSC's defaults are config/tuned/pidjsc.yaml's gains (issue 15: the tuned gains that
     meet every margin ship), its filter as PIDJSC's own key."""

@@ -61,7 +61,7 @@ def test_each_space_holds_the_configured_gains_and_makes_valid_configurations(cf
     assert len(set(names)) == len(names)
     start = tune.configured_gains(cfg, law)
     for p in space:
-        v = tune.configured(cfg, p.key)
+        v = tune.configured(cfg, p.key, tune.SECTIONS[law])
         v = v[0] if isinstance(v, list) else v
         assert p.low < v < p.high, f"{law} {p.name}: the configured {v} is outside the range"
         assert start[p.name] == v
@@ -226,6 +226,9 @@ BAD = [
     (["tune", "--controller", "RJTSC", "--rigs", "1", "--trials", "1", "--set",
       "control.rjtsc.velocity_bandwidth_hz=100", "--out", "{d}"],
      "control.rjtsc.velocity_bandwidth_hz: is set, so the shared"),
+    (["tune", "--controller", "RJSC", "--rigs", "1", "--trials", "1", "--set",
+      "control.rjsc.gamma1=[1, 1, 1, 1, 1, 1]", "--out", "{d}"],
+     "control.rjsc.gamma1: is set, so the shared control.friction.gamma1"),
     (["tune", "report"], "DIR"),
     (["tune", "report", "{d}"], "no tuning store"),
 ]

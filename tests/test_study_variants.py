@@ -234,6 +234,13 @@ def test_a_late_key_leaves_a_committed_store_keyed_as_it_was(monkeypatch):
     v = parse_variant("P=PIDJSC+control.pid.kp=[1, 1, 1, 1, 1, 1]+control.pid.ki=[1, 1, 1, 1, "
                       "1, 1]+control.pid.kd=[1, 1, 1, 1, 1, 1]+control.pid.integral_limit_n=1")
     assert campaign.stale_keys(meta["config"], now, [v]) == ["control.pid.velocity_bandwidth_hz"]
+    # ... nor one that sets the shared key a law's own key replaces (set beyond the defaults,
+    # it wins over the own key's default: settings.law_value)
+    w = parse_variant(v.name + "=PIDJSC+" + "+".join(v.overrides)
+                      + "+control.velocity_filter.bandwidth_hz=150")
+    assert campaign.stale_keys(meta["config"], now, [w]) == []
+    assert campaign.stale_keys(meta["config"], now, [v, w]) == [
+        "control.pid.velocity_bandwidth_hz"]
     # a shared key is stale for every law
     shared = campaign.runs_config(load_config(sets=["control.friction.sign_band_mps=0.001"]))
     assert "control.friction.sign_band_mps" in campaign.stale_keys(meta["config"], shared,

@@ -272,6 +272,7 @@ class Rule:
     any_length: bool = False   # a list whose length may differ from its default
     any_type: bool = False     # skip type inference (free-form, e.g. fit statistics)
     nullable: bool = False     # null is allowed whatever the default (it means "not set")
+    length: int | None = None  # with nullable and a null default: set, a list of this many numbers
 
 
 _KNOWN_KEYS_CACHE: list[str] = []
@@ -387,6 +388,18 @@ def validate_tree(value: Any, default: Any, key: str, sources: dict[str, str], f
                               rules) for i, v in enumerate(value)]
     if default is None:
         _check_finite_tree(value, src, key)
+        if rule is not None and rule.nullable and rule.length is not None and value is not None:
+            if not isinstance(value, list) or len(value) != rule.length:   # a list or null
+                raise ConfigError(src, key, f"expected a list of {rule.length} numbers or null, "
+                                            f"got {_type_name(value)} {value!r}")
+            out_list = []
+            for i, v in enumerate(value):
+                if not _is_num(v):
+                    raise ConfigError(src, f"{key}.{i}", f"expected a number, got "
+                                                         f"{_type_name(v)} {v!r}")
+                _check_range(float(v), rule, src, f"{key}.{i}")
+                out_list.append(float(v))
+            return out_list
         if rule is not None and rule.nullable and value is not None:
             if not _is_num(value):     # a number that may be null (not set)
                 raise ConfigError(src, key, f"expected a number or null, got "
@@ -459,6 +472,16 @@ class Config:
             key = key.rpartition(".")[0]
         return "<defaults>"
 
+    def set_beyond_defaults(self, key: str) -> bool:
+        """Whether ``key`` (or a key under it) was set beyond the default files: by a user file,
+        a file it includes, or ``--set``. A configuration made without its sources (a tree
+        read back from a run's summary) holds defaults only."""
+        labels = _default_labels(self.root)
+        if self.source_of(key) not in labels:
+            return True
+        prefix = key + "."
+        return any(k.startswith(prefix) and v not in labels for k, v in self.sources.items())
+
     def error(self, key: str, message: str) -> ConfigError:
         """A :class:`ConfigError` for ``key``, naming the file the value came from."""
         return ConfigError(self.source_of(key), key, message)
@@ -524,6 +547,14 @@ def defaults(root: Path | None = None) -> tuple[dict[str, Any], dict[str, str]]:
         _DEFAULTS_CACHE[key] = _load_defaults(root)
     d, s = _DEFAULTS_CACHE[key]
     return copy.deepcopy(d), dict(s)
+
+
+def _default_labels(root: Path) -> frozenset[str]:
+    """The source labels of the default files (and the files they include)."""
+    key = str(root.resolve())
+    if key not in _DEFAULTS_CACHE:
+        defaults(root)
+    return frozenset(_DEFAULTS_CACHE[key][1].values()) | {"<defaults>"}
 
 
 def load_config(user_file: str | Path | None = None, sets: Iterable[str] = (),

@@ -182,6 +182,10 @@ RULES: dict[str, Rule] = {
     "control.friction.sign_band_mps": Rule(ge=0.0, le=1.0),
     "control.friction.load_range_n.*": Rule(ge=0.0, le=1e6),
     "control.friction.gamma*.*": Rule(gt=0.0, le=1e9),
+    # a law's own adaptation rates (null: control.friction's; settings.law_value)
+    "control.rjtsc.gamma*": Rule(gt=0.0, le=1e9, nullable=True, length=6),
+    "control.rjsc.gamma*": Rule(gt=0.0, le=1e9, nullable=True, length=6),
+    "control.pid.gamma*": Rule(gt=0.0, le=1e9, nullable=True, length=6),
     "control.rjtsc.load_estimate": Rule(choices=("applied", "model")),
     "control.rjtsc.estimator": Rule(choices=("fast", "conservative")),
     "rig.load_step.at_s": Rule(ge=0.0, le=1e7),

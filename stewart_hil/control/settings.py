@@ -94,20 +94,47 @@ def friction_law_from_config(cfg: "Config") -> FrictionLaw:
     return _law(fr)
 
 
+#: a law's own settings that replace a shared one for that law: own name in
+#: ``control.<section>`` -> the shared key
+LAW_OWN_KEYS: dict[str, str] = {
+    "velocity_bandwidth_hz": "control.velocity_filter.bandwidth_hz",
+    "gamma1": "control.friction.gamma1",
+    "gamma2": "control.friction.gamma2",
+}
+
+
+def law_value(cfg: "Config", section: str | None, name: str) -> Any:
+    """A setting a law may hold itself (:data:`LAW_OWN_KEYS`): ``control.<section>.<name>`` or
+    the shared key. Which wins: the shared key when the own one is null (or no section); else a
+    value set beyond the default files (a user file, its includes, ``--set``:
+    :meth:`Config.set_beyond_defaults`) wins over a default, whichever key holds it, and between
+    two of the same level the law's own key wins. So a tuned file or a variant that sets the
+    shared key keeps its meaning when a law's own default is set, and a user's own key beats a
+    user's shared one."""
+    shared = LAW_OWN_KEYS[name]
+    own = cfg["control"][section].get(name) if section is not None else None
+    if own is None:
+        return cfg.get(shared)
+    if cfg.set_beyond_defaults(shared) and not cfg.set_beyond_defaults(
+            f"control.{section}.{name}"):
+        return cfg.get(shared)
+    return own
+
+
 def velocity_bandwidth_hz(cfg: "Config", section: str | None) -> float:
-    """A law's leg velocity filter bandwidth: its own ``control.<section>.velocity_bandwidth_hz``
-    when set (not null), else the shared ``control.velocity_filter.bandwidth_hz``."""
-    c = cfg["control"]
-    own = c[section].get("velocity_bandwidth_hz") if section is not None else None
-    return float(c["velocity_filter"]["bandwidth_hz"] if own is None else own)
+    """A law's leg velocity filter bandwidth (:func:`law_value`): its own
+    ``control.<section>.velocity_bandwidth_hz`` or the shared
+    ``control.velocity_filter.bandwidth_hz``."""
+    return float(law_value(cfg, section, "velocity_bandwidth_hz"))
 
 
 def context_from_config(cfg: "Config", model: "Model | None" = None,
                         section: str | None = None) -> ControlContext:
     """The shared context: nominal model (with reflected rotor inertia), limits, fair start.
     ``section``: the law's own section (``rjtsc``, ``rjsc``, ``pid``), whose
-    ``velocity_bandwidth_hz``, when set (not null), replaces the shared
-    ``control.velocity_filter.bandwidth_hz`` for that law."""
+    ``velocity_bandwidth_hz``, ``gamma1`` and ``gamma2``, when set (not null), replace the shared
+    ``control.velocity_filter.bandwidth_hz`` and ``control.friction.gamma1/2`` for that law
+    (the precedence of :func:`law_value`)."""
     from stewart_hil.model import Model, inverse_kinematics, joint_space_terms
     from stewart_hil.units import Scaling
 
@@ -136,8 +163,8 @@ def context_from_config(cfg: "Config", model: "Model | None" = None,
         force_limit_n=f_peak * c["force_fraction"],
         actuator_mass_kg=np.asarray(model.actuator_mass, dtype=float).copy(),
         friction=law,
-        gamma1=_vec(c["friction"]["gamma1"]),
-        gamma2=_vec(c["friction"]["gamma2"]),
+        gamma1=_vec(law_value(cfg, section, "gamma1")),
+        gamma2=_vec(law_value(cfg, section, "gamma2")),
         load_range_n=(lo, hi),
         initial_load_n=load0,
         initial_fc_n=law.coulomb(load0),

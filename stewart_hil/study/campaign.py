@@ -145,6 +145,10 @@ LATE_KEYS: dict[str, Any] = {
     "control.rjtsc.velocity_bandwidth_hz": None,
     "control.rjsc.velocity_bandwidth_hz": None,
     "control.pid.velocity_bandwidth_hz": None,
+    # a law's own adaptation rates (null: the shared control.friction.gamma1/gamma2)
+    "control.rjtsc.gamma1": None, "control.rjtsc.gamma2": None,
+    "control.rjsc.gamma1": None, "control.rjsc.gamma2": None,
+    "control.pid.gamma1": None, "control.pid.gamma2": None,
 }
 
 
@@ -217,13 +221,21 @@ def stale_keys(stored: Any, current: Any, variants: Sequence["Variant"]) -> list
     ``variants`` would be now: every key where the two configurations differ, except one in the
     own section of a law (:data:`LAW_SECTIONS`) that no variant of the call runs or that every
     variant of that law sets itself. So a store stays valid for RJTSC when PIDJSC's default gains
-    change, and refuses PIDJSC's runs then."""
+    change, and refuses PIDJSC's runs then. A law's own key that replaces a shared one
+    (``settings.LAW_OWN_KEYS``) is also set by a variant that sets the shared key: a variant's
+    ``--set`` is beyond the defaults, so it wins over the own key's default (``law_value``; the
+    store's configuration is a campaign's defaults and ``--set``, never a user's own key)."""
+    from stewart_hil.control.settings import LAW_OWN_KEYS
+
     out: list[str] = []
     for key in config_differences(stored, current):
         law = law_of_key(key)
         if law is not None:
+            own = key.split(".")
+            shared = LAW_OWN_KEYS.get(own[2]) if len(own) >= 3 else None
             mine = [v for v in variants if v.controller == law]
-            if all(_sets_key(v.overrides, key) for v in mine):   # none run it: True too
+            if all(_sets_key(v.overrides, key) or (shared is not None and _sets_key(
+                    v.overrides, shared)) for v in mine):   # none run it: True too
                 continue
         out.append(key)
     return out

@@ -150,13 +150,20 @@ def _get(cfg: "Config", key: str) -> Any:
     return node
 
 
-def configured(cfg: "Config", key: str) -> Any:
-    """The value a key of a search space has in a configuration: a law's own filter bandwidth
-    when null is the shared one (``control.velocity_filter.bandwidth_hz``)."""
-    if key.endswith(".velocity_bandwidth_hz"):
-        from stewart_hil.control.settings import velocity_bandwidth_hz
+def configured(cfg: "Config", key: str, section: str | None = None) -> Any:
+    """The value a key of a search space has for a law in a configuration: a setting a law may
+    hold itself (``settings.LAW_OWN_KEYS``: the filter bandwidth, the adaptation rates) is the
+    one the law reads (``settings.law_value``), whether ``key`` is the law's own key or the
+    shared one (then ``section`` names the law's section)."""
+    from stewart_hil.control.settings import LAW_OWN_KEYS, law_value
 
-        return velocity_bandwidth_hz(cfg, key.split(".")[1])
+    parts = key.split(".")
+    if len(parts) == 3 and parts[0] == "control" and parts[2] in LAW_OWN_KEYS and \
+            parts[1] in SECTIONS.values():
+        return law_value(cfg, parts[1], parts[2])
+    for name, shared in LAW_OWN_KEYS.items():
+        if key == shared:
+            return law_value(cfg, section, name)
     return _get(cfg, key)
 
 
@@ -165,7 +172,7 @@ def configured_gains(cfg: "Config", controller: str) -> dict[str, float]:
     value, clipped into the parameter's range (the first trial of every study)."""
     out = {}
     for p in SPACES[controller]:
-        v = configured(cfg, p.key)
+        v = configured(cfg, p.key, SECTIONS[controller])
         v = float(v[0] if isinstance(v, list) else v)
         out[p.name] = float(min(max(v, p.low), p.high))
     return out
@@ -813,10 +820,14 @@ def run_tune(cfg: "Config", out_dir: Path, *, controller: str, rigs: int, trials
             raise ConfigError(opt, str(v), "must be >= 1")
     if seed < 0:
         raise ConfigError("--seed", str(seed), "must be >= 0")
-    own = f"control.{SECTIONS[controller]}.velocity_bandwidth_hz"
-    if _get(cfg, own) is not None and own not in {p.key for p in SPACES[controller]}:
-        raise cfg.error(own, "is set, so the shared control.velocity_filter.bandwidth_hz the "
-                             f"{controller} search tunes would not act: set it to null")
+    from stewart_hil.control.settings import LAW_OWN_KEYS
+
+    for name, shared in LAW_OWN_KEYS.items():   # the search sets the shared key (a --set): an
+        own = f"control.{SECTIONS[controller]}.{name}"    # own key set beyond the defaults wins
+        if shared in {p.key for p in SPACES[controller]} and _get(cfg, own) is not None \
+                and cfg.set_beyond_defaults(own):
+            raise cfg.error(own, f"is set, so the shared {shared} the {controller} search tunes "
+                                 f"would not act: leave it out (or null)")
     out_dir = Path(out_dir)
     margins = margins or MarginSettings()
     if load_search and not margins.load_kg > 0:
