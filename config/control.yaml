@@ -27,24 +27,31 @@ control:
     gamma1: [0.5, 0.5, 0.5, 0.5, 0.5, 0.5]        # Coulomb rate, N/mm (adaptation_length_m)
     gamma2: [10.0, 10.0, 10.0, 10.0, 10.0, 10.0]  # viscous rate, (N s/m) / (m/s * mm)
   rjtsc:
-    kp: [1.5, 1.5, 1.5, 1.5, 1.5, 1.5]        # N/mm
-    kv: [0.1, 0.1, 0.1, 0.1, 0.1, 0.1]        # N s/mm
-    s1: [10.0, 10.0, 10.0, 10.0, 10.0, 10.0]  # 1/s
-    eps1: 2.0                     # N m/s (robust_length_m)
-    rho0_n: 180.0                 # rho_1 = rho0 + rho_e ||e||: 2 x the 92 N derived (docs/control.md)
-    rho_e_n_per_m: 100000.0       # the Coulomb sign mismatch of a lagging leg, 2 Fc at ||e|| = 2 mm
+    # The gains `stewart-hil tune` accepted with the load change in the search (trial 38 of 60,
+    # training seed 1, 4 rigs; --load-margin 100 --load-in-search; docs/tuning.md), =
+    # config/tuned/rjtsc-load.yaml: they meet all six margins (gains x2, one period of delay,
+    # rotor inertia x1.3 / x0.7, the 2 ms hardware period, +100 kg). The paper's gains (kp 1.5,
+    # kv 0.1, s1 10, eps1 2, rho0 180 N, rho_e 1e5 N/m, layer 1.4, the shared Gamma and 150 Hz
+    # filter) shipped until 25 Dec 2026; they miss the load margin by 6 % (docs/tuning.md):
+    # variant RJTSC-paper in docs/results/variants.yaml.
+    kp: [12.577154468050002, 12.577154468050002, 12.577154468050002, 12.577154468050002, 12.577154468050002, 12.577154468050002]  # N/mm
+    kv: [0.2250745495541226, 0.2250745495541226, 0.2250745495541226, 0.2250745495541226, 0.2250745495541226, 0.2250745495541226]  # N s/mm
+    s1: [44.128089351417444, 44.128089351417444, 44.128089351417444, 44.128089351417444, 44.128089351417444, 44.128089351417444]  # 1/s
+    eps1: 0.13916776269679845  # N m/s (robust_length_m)
+    rho0_n: 65.3108334586972  # rho_1 = rho0 + rho_e ||e|| (the paper's reading: docs/control.md)
+    rho_e_n_per_m: 222138.25666041838
     load_estimate: applied        # applied: F_L = u - u_f_hat | model: eq. (19) on the nominal model
     load_filter_s: 0.05           # first-order low-pass of the applied-force load estimate
     load_min_speed_mps: 0.002     # hold the applied-force estimate while |y_dot_d| is below this
     pull_rate_per_s: 20.0         # projection branch 3: eps Gamma a = pull_rate (P(theta) - theta)
-    layer_gain_fraction: 1.4      # eps_eff = max(eps1, rho^2 / (fraction x sampled-loop limit))
+    layer_gain_fraction: 1.0109213618435773  # eps_eff = max(eps1, rho^2 / (fraction x limit))
     # RJTSC's terms, for the ablations (docs/results.md): every one on is the paper's law
     estimator: fast               # fast: bounds follow the load estimate | conservative: fixed
     nominal_dynamics: true        # M0, C0, G0 of the desired motion in u1 (eqs. 16-18, 26)
     robust_term: true             # the Lyapunov robust term u2 (eq. 27)
-    velocity_bandwidth_hz: null   # this law's leg velocity filter; null: control.velocity_filter
-    gamma1: null                  # this law's adaptation rates; null: control.friction's
-    gamma2: null
+    velocity_bandwidth_hz: 50.5388853255476  # its own leg velocity filter (tuned with the gains)
+    gamma1: [128.46205670951974, 128.46205670951974, 128.46205670951974, 128.46205670951974, 128.46205670951974, 128.46205670951974]  # its own Coulomb rate, N/mm
+    gamma2: [0.1224524509939486, 0.1224524509939486, 0.1224524509939486, 0.1224524509939486, 0.1224524509939486, 0.1224524509939486]  # its own viscous rate
   rjsc:
     kp: [1.5, 1.5, 1.5, 1.5, 1.5, 1.5]        # N/mm
     kv: [0.1, 0.1, 0.1, 0.1, 0.1, 0.1]        # N s/mm

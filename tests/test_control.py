@@ -35,12 +35,20 @@ from stewart_hil.trajectory import Table, hold, tabulate
 
 T = 0.00157
 BW = 150.0          # control.velocity_filter.bandwidth_hz (default)
-FRACTION = 1.4      # control.rjtsc/rjsc.layer_gain_fraction (default)
+FRACTION = 1.4      # control.rjsc.layer_gain_fraction (default), the paper-gain RJTSC's
+#: RJTSC with the paper's gains (its defaults until 25 Dec 2026): the by-hand checks below use
+#: its round numbers (Kp 1.5 N/mm, the shared 150 Hz filter and Gamma); RJTSC's defaults are the
+#: tuned gains (config/control.yaml), checked against their file in test_the_shipped_rjtsc_...
+PAPER = Path(__file__).resolve().parents[1] / "config" / "paper" / "rjtsc.yaml"
+
+
+def paper_config(sets=()):
+    return load_config(PAPER, list(sets))
 
 
 @pytest.fixture(scope="module")
 def cfg():
-    return load_config()
+    return paper_config()
 
 
 @pytest.fixture(scope="module")
@@ -181,7 +189,7 @@ def test_fast_estimator_follows_the_moving_set_by_hand():
 
 
 def _rjtsc(cfg, model, *sets: str) -> RJTSC:
-    c = load_config(sets=list(sets)) if sets else cfg
+    c = paper_config(sets) if sets else cfg
     ctrl = RJTSC.from_config(c, model)
     return ctrl
 
@@ -363,13 +371,16 @@ def test_a_laws_own_velocity_filter_replaces_the_shared_one(cfg, model):
     robust laws null (the shared control.velocity_filter.bandwidth_hz); bad values are one line."""
     from stewart_hil.errors import ConfigError
 
+    rjtsc_own = load_config()["control"]["rjtsc"]["velocity_bandwidth_hz"]   # shipped, tuned
+    assert rjtsc_own is not None and rjtsc_own != BW
     pid = load_config(sets=["control.pid.velocity_bandwidth_hz=120"])
     assert PIDJSC.from_config(pid, model).filter.bandwidth_hz == 120.0
-    assert RJTSC.from_config(pid, model).filter.bandwidth_hz == BW
+    assert RJTSC.from_config(pid, model).filter.bandwidth_hz == rjtsc_own
     assert RJSC.from_config(pid, model).filter.bandwidth_hz == BW
     shared = load_config(sets=["control.pid.velocity_bandwidth_hz=null",
                                "control.velocity_filter.bandwidth_hz=90"])
     assert PIDJSC.from_config(shared, model).filter.bandwidth_hz == 90.0
+    assert RJTSC.from_config(shared, model).filter.bandwidth_hz == 90.0   # set beats default
     mine = load_config(sets=["control.rjtsc.velocity_bandwidth_hz=200"])
     assert RJTSC.from_config(mine, model).filter.bandwidth_hz == 200.0
     assert RJSC.from_config(mine, model).filter.bandwidth_hz == BW
@@ -394,28 +405,33 @@ def test_a_laws_own_adaptation_rates_and_which_key_wins(cfg, model, tmp_path):
                 for law in (RJTSC, RJSC, PIDJSC)}
 
     shared = cfg["control"]["friction"]["gamma1"][0]
-    assert rates(cfg) == {"RJTSC": shared, "RJSC": shared, "PIDJSC": shared}
-    own = load_config(sets=["control.rjtsc.gamma1=[2, 2, 2, 2, 2, 2]"])
-    assert rates(own) == {"RJTSC": 2.0, "RJSC": shared, "PIDJSC": shared}
-    # a default configuration in which RJTSC holds its own rate (as a shipped tuning would)
+    mine = load_config()["control"]["rjtsc"]["gamma1"][0]       # RJTSC ships its own (tuned)
+    assert mine != shared
+    assert rates(load_config()) == {"RJTSC": mine, "RJSC": shared, "PIDJSC": shared}
+    own = load_config(sets=["control.rjsc.gamma1=[2, 2, 2, 2, 2, 2]"])
+    assert rates(own) == {"RJTSC": mine, "RJSC": 2.0, "PIDJSC": shared}
+    # a shared rate set beyond the defaults (an ablation variant's "adaptation off") wins over
+    # RJTSC's own default
+    user = load_config(sets=["control.friction.gamma1=[4, 4, 4, 4, 4, 4]"])
+    assert rates(user) == {"RJTSC": 4.0, "RJSC": 4.0, "PIDJSC": 4.0}
+    # a default configuration in which RJSC holds its own rate too
     root = tmp_path / "config"
     shutil.copytree(config_dir(), root)
     text = (root / "control.yaml").read_text()
-    assert text.count("    gamma1: null") == 3
-    (root / "control.yaml").write_text(text.replace("    gamma1: null",
-                                                    "    gamma1: [3, 3, 3, 3, 3, 3]", 1))
+    head, sep, tail = text.partition("\n  rjsc:\n")
+    assert sep and tail.count("    gamma1: null") == 2                # rjsc's, then pid's
+    (root / "control.yaml").write_text(head + sep + tail.replace(
+        "    gamma1: null", "    gamma1: [3, 3, 3, 3, 3, 3]", 1))
     d = load_config(root=root)
-    assert rates(d) == {"RJTSC": 3.0, "RJSC": shared, "PIDJSC": shared}   # both defaults: own
-    user = load_config(sets=["control.friction.gamma1=[4, 4, 4, 4, 4, 4]"], root=root)
-    assert rates(user) == {"RJTSC": 4.0, "RJSC": 4.0, "PIDJSC": 4.0}      # set beats default
+    assert rates(d) == {"RJTSC": mine, "RJSC": 3.0, "PIDJSC": shared}   # both defaults: own
     f = tmp_path / "variant.yaml"
     f.write_text("control: {friction: {gamma1: [4, 4, 4, 4, 4, 4]}}\n")
-    assert rates(load_config(f, root=root))["RJTSC"] == 4.0               # a file's too
-    both = load_config(f, ["control.rjtsc.gamma1=[5, 5, 5, 5, 5, 5]"], root=root)
-    assert rates(both) == {"RJTSC": 5.0, "RJSC": 4.0, "PIDJSC": 4.0}      # same level: own
+    assert rates(load_config(f, root=root)) == {"RJTSC": 4.0, "RJSC": 4.0, "PIDJSC": 4.0}
+    both = load_config(f, ["control.rjsc.gamma1=[5, 5, 5, 5, 5, 5]"], root=root)
+    assert rates(both) == {"RJTSC": 4.0, "RJSC": 5.0, "PIDJSC": 4.0}      # same level: own
     one_leg = load_config(sets=["control.friction.gamma1.2=6"], root=root)
-    assert RJTSC.from_config(one_leg, model).ctx.gamma1[2] == 6.0         # a key under it too
-    assert rates(Config(d.to_dict(), {}, root))["RJTSC"] == 3.0           # no sources: defaults
+    assert RJSC.from_config(one_leg, model).ctx.gamma1[2] == 6.0          # a key under it too
+    assert rates(Config(d.to_dict(), {}, root))["RJSC"] == 3.0            # no sources: defaults
     # the filter bandwidth follows the same rule: PIDJSC's own default yields to a set shared one
     bw = load_config(sets=["control.velocity_filter.bandwidth_hz=90"])
     assert PIDJSC.from_config(bw, model).filter.bandwidth_hz == 90.0
@@ -441,6 +457,30 @@ def test_the_default_pid_is_the_tuned_file(cfg, model):
     assert cfg["control"]["pid"]["velocity_bandwidth_hz"] == bw
     assert PIDJSC.from_config(cfg, model).filter.bandwidth_hz == bw
     assert RJTSC.from_config(cfg, model).filter.bandwidth_hz == BW      # the others: shared
+
+
+def test_the_shipped_rjtsc_is_the_retuned_file(model):
+    """RJTSC's defaults are config/tuned/rjtsc-load.yaml's gains (issue 15: the re-tuned gains
+    meet all six margins), its adaptation rates and filter as RJTSC's own keys: the law built
+    from the defaults and the one built from the file are the same law, and the paper's file
+    gives the paper's."""
+    import json
+
+    root = Path(__file__).resolve().parents[1] / "config"
+    shipped = load_config()
+    tuned = load_config(root / "tuned" / "rjtsc-load.yaml")
+
+    def law(c):
+        r = RJTSC.from_config(c, model)
+        return json.dumps({"law": r.describe(), "ctx": r.ctx.describe(),
+                           "bw": r.filter.bandwidth_hz}, sort_keys=True, default=str)
+
+    assert law(shipped) == law(tuned)
+    assert shipped["control"]["rjtsc"]["gamma1"] == tuned["control"]["friction"]["gamma1"]
+    paper = RJTSC.from_config(paper_config(), model)
+    assert np.allclose(paper.kp, 1500.0) and paper.filter.bandwidth_hz == BW
+    assert np.allclose(paper.ctx.gamma1, shipped["control"]["friction"]["gamma1"])
+    assert law(paper_config()) != law(shipped)
 
 
 def test_pid_conditional_integration_when_saturated(cfg, model):
@@ -534,7 +574,7 @@ def test_fair_start_is_the_same_for_every_controller(cfg, model):
 
 def test_units_settings_scale_the_gains(cfg, model):
     a = RJTSC.from_config(cfg, model)
-    b = RJTSC.from_config(load_config(sets=["control.units.gain_length_m=1.0"]), model)
+    b = RJTSC.from_config(paper_config(["control.units.gain_length_m=1.0"]), model)
     assert np.allclose(a.kp, 1500.0) and np.allclose(b.kp, 1.5)
     rz, eta = a.practical_stability_radius()
     assert eta == pytest.approx(100.0)                  # min(S1 Kp, Kv) = min(15000, 100)

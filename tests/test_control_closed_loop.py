@@ -7,6 +7,7 @@ each law on a shortened paper motion. Deterministic: the harness has no randomne
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -24,6 +25,11 @@ from stewart_hil.control import STATUS_FAULT, make_controller
 from stewart_hil.model import Model, joint_space_terms
 from stewart_hil.trajectory import hold, load_trajectory, tabulate
 from stewart_hil.units import Scaling
+
+
+#: RJTSC with the paper's gains (its defaults until 25 Dec 2026): the theorem's checks below use
+#: its numbers (eta_1 = min(S1 Kp, Kv) = 100, R_z = sqrt(eps_1 / (4 eta_1)))
+PAPER = Path(__file__).resolve().parents[1] / "config" / "paper" / "rjtsc.yaml"
 
 
 @pytest.fixture(scope="module")
@@ -57,9 +63,9 @@ def test_practical_stability_v1_decreases_outside_the_ball_and_z_ends_inside(cfg
     ||z|| = ||[e, e_dot]|| starts outside the ball R_z = sqrt(eps_1 / (4 eta_1)). Along the
     sampled run the Lyapunov function V1 of eq. (28) (the true friction held constant, as the
     theorem assumes) decreases at every sample where ||z|| > 2 R_z, and z ends inside the ball
-    and stays there."""
-    c = load_config(sets=["control.friction.velocity=measured",
-                          "control.rjtsc.rho_e_n_per_m=0.0"])
+    and stays there. With the paper's gains (their eta_1 and R_z are checked first)."""
+    c = load_config(PAPER, ["control.friction.velocity=measured",
+                            "control.rjtsc.rho_e_n_per_m=0.0"])
     ctrl = make_controller("RJTSC", c)
     rz, eta = ctrl.practical_stability_radius()
     assert eta == pytest.approx(100.0) and rz == pytest.approx(math.sqrt(2.0 / 400.0))
@@ -102,24 +108,33 @@ def test_practical_stability_v1_decreases_outside_the_ball_and_z_ends_inside(cfg
     assert Z[-1] < 0.01 * rz
 
 
-@pytest.mark.parametrize("name,leg_bound", [("RJTSC", 3e-4), ("RJSC", 1.5e-3)])
-def test_practical_stability_while_tracking_on_the_nominal_rig(cfg, name, leg_bound):
-    """Tracking roll (one period) on the nominal rig with the default settings: ||z|| stays in
-    the ball of eq. (36) throughout, and the leg errors stay small (RJSC carries gravity in its
-    robust term, hence its larger bound)."""
-    table = short(cfg, "roll")
-    ctrl = make_controller(name, cfg)
+@pytest.mark.parametrize("name,paper,leg_bound,in_ball", [
+    ("RJTSC", True, 3e-4, True), ("RJTSC", False, 3e-4, False), ("RJSC", False, 1.5e-3, True)],
+    ids=["RJTSC-paper", "RJTSC", "RJSC"])
+def test_practical_stability_while_tracking_on_the_nominal_rig(cfg, name, paper, leg_bound,
+                                                               in_ball):
+    """Tracking roll (one period) on the nominal rig: the leg errors stay small (RJSC carries
+    gravity in its robust term, hence its larger bound), and with the paper's gains ||z|| stays
+    in the ball of eq. (36) throughout. RJTSC's shipped (re-tuned) gains are not covered by the
+    theorem (rho0 65 N is below the 92 N bound it needs, docs/control.md 6.1) and their 30 Hz
+    limit cycle takes ||z|| (velocity error, mostly) out of their smaller ball (R_z 0.029
+    against the paper's 0.071) on about a fifth of the samples: measured in docs/control.md,
+    section 7, not asserted."""
+    c = load_config(PAPER) if paper else cfg
+    table = short(c, "roll")
+    ctrl = make_controller(name, c)
     rz, _ = ctrl.practical_stability_radius()
-    r = run_closed_loop(ctrl, table, nominal_plant(cfg, table.period), n=until_window_end(table))
+    r = run_closed_loop(ctrl, table, nominal_plant(c, table.period), n=until_window_end(table))
     e = r.y - r.y_d
     ed = np.gradient(r.y, table.period, axis=0) - table.y_d_dot[: len(r.y)]
     z = np.sqrt(np.sum(e * e, axis=1) + np.sum(ed * ed, axis=1))
-    assert np.all(z < rz)
+    if in_ball:
+        assert np.all(z < rz)
     assert np.max(np.abs(e)[r.window]) < leg_bound
 
 
 def _payload_run(cfg, extra_kg: float, load_estimate: str, seconds: float = 3.0):
-    c = load_config(sets=[f"control.rjtsc.load_estimate={load_estimate}"])
+    c = load_config(PAPER, [f"control.rjtsc.load_estimate={load_estimate}"])
     table = short(c, "roll")
     n = int(seconds / table.period)
     true = rig_model(c, nominal=True)
@@ -135,7 +150,9 @@ def test_applied_force_load_estimate_sees_a_payload_and_eq19_does_not(cfg):
     """+100 kg on the top: the static load per leg grows from 42.6 N to about 213 N, the true
     Coulomb level from 103 N to about 137 N. F_L = u - u_f_hat follows it and the fast estimate
     moves into the new band [94 + 0.19 F_L, 94 + 0.22 F_L]; eq. (19) on the nominal model stays
-    at the nominal load."""
+    at the nominal load. With the paper's Gamma: the shipped RJTSC's fast Coulomb rate (Gamma1
+    128 N/mm) takes part of the payload into Fc_hat, and its F_L reaches 73-80 % of the static
+    load in these 3 s (docs/control.md, section 7)."""
     static = 42.62 * 125.0 / 25.0
     r_app, _ = _payload_run(cfg, 100.0, "applied")
     fl = r_app.fl[-1]

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -22,6 +23,10 @@ from conftest import SHORT_ROLL, assert_no_leaks, offset_position
 
 SETS = ["run.lockstep=false", "run.period_s=0.01", "run.move_to_start_s=0.5",
         "run.stop_ramp_s=0.1"]
+#: the paper-gain RJTSC: RJTSC's shipped gains were tuned at 1.57 ms and checked at 2 ms, and
+#: a 10 ms loop is not theirs (they go unstable there: docs/control.md, section 8); what is
+#: tested here is the loop, not the law
+PAPER = Path(__file__).resolve().parents[1] / "config" / "paper" / "rjtsc.yaml"
 TRAJ = SHORT_ROLL
 
 
@@ -39,7 +44,7 @@ def traj(tmp_path):
 
 
 def _run(tmp_path, traj, hooks=(), cycles=120):
-    cfg = load_config(None, SETS)
+    cfg = load_config(PAPER, SETS)
     out = tmp_path / f"run-{time.monotonic_ns()}"
     opts = RunOptions(trajectory=traj, lockstep=False, out_dir=out, max_cycles=cycles,
                       plots=False, handle_signals=False)

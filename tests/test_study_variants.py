@@ -212,24 +212,35 @@ def test_a_late_key_leaves_a_committed_store_keyed_as_it_was(monkeypatch):
     root = Path(__file__).resolve().parents[1]
     with Store(root / "docs" / "results") as store:
         meta = store.meta()
-    # the store was made with the PIDJSC gains shipped before the tuned ones: with every other
-    # default as it was, it is the same configuration for every law but PIDJSC
+    # the store was made with the PIDJSC and RJTSC gains shipped before the tuned ones: with
+    # every other default as it was, it is the same configuration for every law but those two
     old_pid = ["control.pid.kp=[800, 800, 800, 800, 800, 800]",
                "control.pid.ki=[10, 10, 10, 10, 10, 10]", "control.pid.kd=[10, 10, 10, 10, 10, 10]",
                "control.pid.integral_limit_n=300", "control.pid.velocity_bandwidth_hz=null"]
-    a = load_config(sets=old_pid)
+    a = load_config(root / "config" / "paper" / "rjtsc.yaml", old_pid)   # and RJTSC's of then
     assert "spin_adaptive" in a["run"]
     assert runs_hash(a) == meta["config_hash"]
-    assert runs_hash(load_config(sets=[*old_pid, "run.spin_adaptive=false"])) == \
-        meta["config_hash"]
+    assert runs_hash(load_config(root / "config" / "paper" / "rjtsc.yaml",
+                                 [*old_pid, "run.spin_adaptive=false"])) == meta["config_hash"]
     assert "spin_adaptive" not in campaign.runs_config(a)["run"]
-    # today's defaults (PIDJSC's tuned gains): nothing stale for RJTSC and RJSC, PIDJSC's own
-    # keys for PIDJSC
+    # today's defaults (PIDJSC's and RJTSC's tuned gains): nothing stale for RJSC, each law's
+    # own keys for RJTSC and PIDJSC
     now = campaign.runs_config(load_config())
-    assert campaign.stale_keys(meta["config"], now, [plain("RJTSC"), plain("RJSC")]) == []
+    assert campaign.stale_keys(meta["config"], now, [plain("RJSC")]) == []
     assert campaign.stale_keys(meta["config"], now, [plain("PIDJSC")]) == [
         "control.pid.integral_limit_n", "control.pid.kd", "control.pid.ki", "control.pid.kp",
         "control.pid.velocity_bandwidth_hz"]
+    assert campaign.stale_keys(meta["config"], now, [plain("RJTSC")]) == [
+        f"control.rjtsc.{k}" for k in ("eps1", "gamma1", "gamma2", "kp", "kv",
+                                        "layer_gain_fraction", "rho0_n", "rho_e_n_per_m", "s1",
+                                        "velocity_bandwidth_hz")]
+    # the store's "RJTSC" rows are the paper's gains, config/paper/rjtsc.yaml: that file gives
+    # RJTSC exactly the configuration they were made with, and its variant is not stale
+    paper = campaign.runs_config(load_config(root / "config" / "paper" / "rjtsc.yaml"))
+    assert paper["control"]["rjtsc"] == meta["config"]["control"]["rjtsc"]
+    by = {v.name: v for v in load_variants(root / "docs" / "results" / "variants.yaml")}
+    assert campaign.stale_keys(meta["config"], now, [by["RJTSC-paper"], by["RJSC-tuned"]]) == []
+    assert campaign.stale_keys(meta["config"], now, [by["RJTSC-load"]])    # the default now
     # a variant that sets a changed key itself does not read its default
     v = parse_variant("P=PIDJSC+control.pid.kp=[1, 1, 1, 1, 1, 1]+control.pid.ki=[1, 1, 1, 1, "
                       "1, 1]+control.pid.kd=[1, 1, 1, 1, 1, 1]+control.pid.integral_limit_n=1")

@@ -89,3 +89,16 @@ RJTSC-retuned-load:
   include: ../../config/tuned/rjtsc-load.yaml
   set: [rig.load_step.at_s=6.0]
   note: re-tuned RJTSC, +100 kg at 6 s
+# The paper-gain RJTSC after the re-tuned gains became RJTSC's defaults (25 Dec 2026): the rows
+# labelled RJTSC and RJTSC-load above were made before, with these gains (config/paper/rjtsc.yaml);
+# run now, RJTSC and RJTSC-load are the re-tuned defaults, which this store's check refuses
+# (its configuration holds the paper gains as RJTSC's defaults).
+RJTSC-paper:
+  controller: RJTSC
+  include: ../../config/paper/rjtsc.yaml
+  note: RJTSC with the paper's gains (config/paper/rjtsc.yaml), the default until 25 Dec 2026
+RJTSC-paper-load:
+  controller: RJTSC
+  include: ../../config/paper/rjtsc.yaml
+  set: [rig.load_step.at_s=6.0]
+  note: the paper-gain RJTSC, +100 kg at 6 s

@@ -44,6 +44,11 @@ the tolerance, ``speedup_lower_bound`` (then the speedup is at least that); the 
 Fc was not clipped by the estimator's bounds. Lockstep runs are deterministic, so every goal is a
 correctness goal.
 
+RJTSC's gains (``--gains``): the paper's by default (``config/paper/rjtsc.yaml``), whose Gamma
+is the one the conservative estimator uses too, so the two estimators differ only in their
+bounds; ``shipped`` runs RJTSC's tuned defaults, whose own Gamma (Gamma1 128 N/mm, Gamma2 0.12)
+was tuned for tracking, not for the estimate (docs/control.md, "Estimator benchmark").
+
 ``--smoke``: the same two cases through the same code, shortened: the identified law only, a copy
 of the heave trajectory with one evaluated period and 0.5 s ramps, a 1 s move to the start
 (``run.move_to_start_s=1``), the payload 1 s into the evaluation window (t = 2.7 s), so 4 s are
@@ -76,6 +81,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _verdict import Verdict
 
 BASE_SETS = ["run.lockstep=true"]
+#: RJTSC with the paper's gains and Gamma (``--gains paper``, the default): its estimator and the
+#: conservative one then share Gamma and differ only in their bounds, which is what this compares
+PAPER = ROOT / "config" / "paper" / "rjtsc.yaml"
 
 
 def _run(controller: str, case: str, args_d: dict[str, Any]) -> dict[str, Any]:
@@ -321,6 +329,10 @@ def main(argv: list[str] | None = None) -> int:
                    help="which friction laws the controllers start from and bound their "
                         "estimates with, in order; the first gives the top-level keys "
                         "(default identified,nominal)")
+    p.add_argument("--gains", choices=("paper", "shipped"), default="paper",
+                   help="RJTSC's gains: paper (config/paper/rjtsc.yaml: the paper's Gamma, the "
+                        "one every estimator shares, so the two estimators differ only in their "
+                        "bounds; default) or shipped (its tuned defaults, with its own Gamma)")
     p.add_argument("--out", default=None, help="keep the runs' records here")
     p.add_argument("--smoke", action="store_true",
                    help="the identified law only, a shortened heave run (see the docstring)")
@@ -330,6 +342,10 @@ def main(argv: list[str] | None = None) -> int:
         args.set = ["run.move_to_start_s=1.0"] + list(args.set)
         if args.change_s == CHANGE_S:
             args.change_s = SMOKE_CHANGE_S
+    if args.gains == "paper":          # before the user's --set: those win
+        from stewart_hil.study.variants import file_overrides
+
+        args.set = file_overrides(PAPER) + list(args.set)
     out = args.out or tempfile.mkdtemp(prefix="stewart-est-")
     try:
         res = _main(p, args, out)
@@ -386,6 +402,7 @@ def _main(p: argparse.ArgumentParser, args: argparse.Namespace, out: str) -> dic
     first = results[laws[0]]
     res = {k: v for k, v in first.items()}
     res["smoke"] = args.smoke
+    res["rjtsc_gains"] = args.gains
     res["laws"] = laws
     res["trajectory_timing_changes"] = changes
     res["set"] = list(args.set)
