@@ -434,6 +434,11 @@ def _setup_tune(p: argparse.ArgumentParser) -> None:
                         "sees the load change (twice the runs a trial; a new study)")
     p.add_argument("--out", metavar="DIR", help="tuning directory (tune.sqlite, campaign.sqlite, "
                                                 "report, <law>.yaml)")
+    p.add_argument("--check", metavar="TRIAL|configured",
+                   help="run no trial: check every margin of one gain set on the study's "
+                        "training rigs (the same options as the tuning), a trial's number or "
+                        "'configured' (the gains of --config/--set, as given); adds its runs to "
+                        "DIR's store and writes DIR/check-<...>.json")
     p.add_argument("--address", help="an existing Ray cluster: auto or HOST:PORT (default: a "
                                      "local Ray on 127.0.0.1, started and stopped here)")
     p.add_argument("--cpus", "--jobs", dest="cpus", type=int,
@@ -465,6 +470,8 @@ def cmd_tune(args: argparse.Namespace) -> int:
     if not args.controller or args.controller not in CONTROLLERS:
         raise ConfigError("--controller", args.controller or "",
                           f"required: one of {', '.join(CONTROLLERS)}")
+    if args.check is not None and args.trials is None:
+        args.trials = 1                  # not read: --check runs no trial
     for opt, v in (("--rigs", args.rigs), ("--trials", args.trials)):
         if v is None or v < 1:
             raise ConfigError(opt, "" if v is None else str(v), "required: a positive number")
@@ -489,7 +496,15 @@ def cmd_tune(args: argparse.Namespace) -> int:
                         trials=args.trials, seed=args.seed, hw_cfg=hw_cfg, motions=motions,
                         address=args.address, cpus=args.cpus, progress=sys.stdout.isatty(),
                         margins=margins, command=command,
-                        load_search=args.load_in_search)
+                        load_search=args.load_in_search, check=args.check)
+    if res.check is not None:
+        Console().print(Markdown(tune.check_markdown(res.check)))
+        print(f"tuning directory: {res.out_dir} ({res.runs_ran} runs now; {res.wall_s:.0f} s)")
+        if res.interrupted:
+            print("stewart-hil tune: stopped by a signal; the same command resumes",
+                  file=sys.stderr)
+            return 128 + int(res.signal or 2)
+        return 0 if res.check.get("accepted") else 1
     Console().print(Markdown(tune.markdown(res.report)))
     print(f"tuning directory: {res.out_dir} ({res.trials} trials, {res.ran_trials} now; "
           f"{res.runs_ran} runs now; {res.wall_s:.0f} s)")

@@ -134,6 +134,23 @@ def test_the_procedure_end_to_end_then_resume_and_continue(local_ray, cfg, motio
     assert (again.trials, again.ran_trials, again.runs_ran) == (3, 0, 0)
     assert again.accepted == res.accepted
 
+    # --check of the accepted trial: every margin from the store (the walk ran them all), the
+    # walk's verdict, no trial run, and its JSON written; a trial that does not exist: one line
+    n = checked[-1]["trial"]
+    chk = tune.run_tune(cfg, out, controller="PIDJSC", rigs=2, trials=1, seed=4,
+                        hw_cfg=tune.hardware_config(None, CFG_SETS), motions=[motion],
+                        max_cycles=MAX_CYCLES, sets=RUN_SETS, margins=tune.MarginSettings(),
+                        echo=lambda line: None, check=str(n))
+    assert (chk.trials, chk.ran_trials, chk.runs_ran) == (3, 0, 0)
+    assert chk.check["accepted"] is True and chk.check["gains"] == checked[-1]["gains"]
+    assert chk.check["margins"] == checked[-1]["margins"]
+    assert json.loads((out / f"check-trial-{n}.json").read_text())["accepted"] is True
+    assert f"## Margins of trial {n}" in tune.check_markdown(chk.check)
+    with pytest.raises(ConfigError, match="--check: 9: no completed trial 9"):
+        tune.run_tune(cfg, out, controller="PIDJSC", rigs=2, trials=1, seed=4,
+                      hw_cfg=tune.hardware_config(None, CFG_SETS), motions=[motion],
+                      max_cycles=MAX_CYCLES, sets=RUN_SETS, echo=lambda line: None, check="9")
+
     # a kill left trial 3 RUNNING (asked, its runs not all done): one more trial is that one,
     # with its parameters; the first three trials stay as they were
     stale_number, stale = tune.next_trial(study, 4, tune.distributions("PIDJSC"))
@@ -172,6 +189,14 @@ def test_the_margin_check_rejects_a_gain_set_unstable_at_x2_and_accepts_a_safe_o
     assert all(old["margins"][n]["passed"] is None for n in tune.MARGINS[1:])
     assert paper["accepted"] is True
     assert all(paper["margins"][n]["passed"] is True for n in tune.MARGINS)
+    # --check's every_margin: the same gain set, every margin judged although x2 fails
+    with Store(out) as store, ExitStack() as stack:
+        engine = tune._Engine(store, stack, None, None, dict(cfg["study"]))
+        every = tune.candidate_margins(st, train, OLD_PID, cfg, engine, lambda line: None,
+                                       every_margin=True)
+    assert every["margins"]["gains_x2"] == x2 and every["accepted"] is False
+    assert all(every["margins"][n]["passed"] is not None and every["margins"][n]["runs"] == 1
+               for n in tune.MARGINS)
 
 
 def test_the_load_in_the_search_adds_its_hinge_and_the_margin_reuses_its_runs(

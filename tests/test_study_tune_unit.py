@@ -229,6 +229,10 @@ BAD = [
     (["tune", "--controller", "RJSC", "--rigs", "1", "--trials", "1", "--set",
       "control.rjsc.gamma1=[1, 1, 1, 1, 1, 1]", "--out", "{d}"],
      "control.rjsc.gamma1: is set, so the shared control.friction.gamma1"),
+    (["tune", "--controller", "RJTSC", "--rigs", "1", "--check", "0", "--out", "{d}"],
+     "no tuning store: --check"),
+    (["tune", "--controller", "RJTSC", "--rigs", "1", "--check", "best", "--out", "{d}"],
+     "--check: best: expected a trial's number or 'configured'"),
     (["tune", "report"], "DIR"),
     (["tune", "report", "{d}"], "no tuning store"),
 ]

@@ -748,6 +748,7 @@ class TuneResult:
     yaml_path: Path | None = None
     report: dict[str, Any] = field(default_factory=dict)
     wall_s: float = 0.0
+    check: dict[str, Any] | None = None   # ``check``: the gain set's margins (candidate_margins)
 
 
 class _Engine:
@@ -801,9 +802,12 @@ def run_tune(cfg: "Config", out_dir: Path, *, controller: str, rigs: int, trials
              address: str | None = None, cpus: int | None = None, progress: bool = False,
              max_cycles: int | None = None, margins: MarginSettings | None = None,
              sets: Sequence[str] = TUNE_SETS, command: str = "", load_search: bool = False,
-             echo: Callable[[str], None] = print) -> TuneResult:
+             echo: Callable[[str], None] = print, check: str | None = None) -> TuneResult:
     """``stewart-hil tune``: run the study up to ``trials`` completed trials, then check the
     margins of the best trials and write the accepted gains and the report (module docstring).
+    ``check`` (``--check``): run no trial and no walk; check every margin of one gain set of an
+    existing study instead, a trial's number or ``configured`` (the gains of ``cfg``, as given),
+    and write ``DIR/check-<trial N|configured>.json`` (:attr:`TuneResult.check`).
     ``sets``: overrides of every run (default :data:`TUNE_SETS`); ``max_cycles``: every run
     stops there (tests; a run stopped there counts as complete); ``margins.candidates`` 0: no
     margins are checked. Every input is checked before Ray starts (one-line
@@ -845,6 +849,12 @@ def run_tune(cfg: "Config", out_dir: Path, *, controller: str, rigs: int, trials
     _optuna()                                   # installed, or one line
     res = TuneResult(out_dir, 0, 0, 0)
     migrated = False
+    if check is not None:
+        if check != "configured" and not check.isdigit():
+            raise ConfigError("--check", check, "expected a trial's number or 'configured'")
+        if not (out_dir / TUNE_STORE).exists():
+            raise ConfigError(str(out_dir), "", "no tuning store: --check checks a gain set "
+                                                "on a study's training rigs (run it first)")
     if (out_dir / TUNE_STORE).exists():           # a resume: the same tuning, or one line
         migrated = _check_resume(open_study(out_dir, controller, create=False), fp,
                                  out_dir / TUNE_STORE, legacy)
@@ -874,10 +884,18 @@ def run_tune(cfg: "Config", out_dir: Path, *, controller: str, rigs: int, trials
         # every call that ran or continued the study: the provenance names the last one
         calls = list(study.user_attrs.get("calls") or [])
         call = {"command": command, "code_version": code_version(), "trials": int(trials)}
-        if not calls or calls[-1] != call:
+        if check is None and (not calls or calls[-1] != call):
             study.set_user_attr("calls", calls + [call])
         train = training_rigs(cfg, hw_cfg, seed, rigs, out_dir, store)
         engine = _Engine(store, stack, address, cpus, dict(cfg["study"]))
+        if check is not None:
+            res.check = _check_gain_set(study, st, train, cfg, engine, echo, check, out_dir)
+            res.trials = len(completed(study))
+            res.runs_ran = engine.ran
+            res.interrupted = bool(res.check.get("interrupted"))
+            res.signal = res.check.get("signal")
+            res.wall_s = time.perf_counter() - t0
+            return res
         dists = distributions(controller)
         stop = stack.enter_context(_StopFlag())
         bar = stack.enter_context(_trial_bar(progress, trials, len(completed(study))))
@@ -917,6 +935,58 @@ def run_tune(cfg: "Config", out_dir: Path, *, controller: str, rigs: int, trials
     return res
 
 
+def _check_gain_set(study: Any, st: TuneSettings, train: Sequence[TrainingRig], cfg: "Config",
+                    engine: "_Engine", echo: Callable[[str], None], check: str,
+                    out_dir: Path) -> dict[str, Any]:
+    """``--check``: every margin of one gain set (a trial's, or the configured one unclipped),
+    written to ``DIR/check-<label>.json``."""
+    from stewart_hil.study.campaign import _StopFlag
+
+    if check == "configured":
+        label, value = "configured", None
+        gains = {}
+        for p in SPACES[st.controller]:
+            v = configured(cfg, p.key, SECTIONS[st.controller])
+            gains[p.name] = float(v[0] if isinstance(v, list) else v)
+    else:
+        hit = [t for t in completed(study) if t.number == int(check)]
+        if not hit:
+            raise ConfigError("--check", check, f"no completed trial {check} in the study "
+                                                f"({len(completed(study))} completed)")
+        label, value, gains = f"trial-{check}", hit[0].value, dict(hit[0].params)
+    with _StopFlag() as stop:
+        entry = candidate_margins(st, train, gains, cfg, engine, echo, stop,
+                                  label.replace("-", " "), every_margin=True)
+        out = {"check": label, "value": value, **entry,
+               "margin_settings": _jsonable(asdict(st.margins))}
+        if stop.set:
+            out.update(interrupted=True, signal=stop.signal)
+    if not stop.set:
+        (out_dir / f"check-{label}.json").write_text(json.dumps(out, indent=1, default=str))
+    return out
+
+
+def check_markdown(entry: dict[str, Any]) -> str:
+    """The table of a ``--check``: every margin, passed or failed, its worst ratio/cost and its
+    first failures."""
+    head = entry["check"].replace("-", " ")
+    value = "" if entry.get("value") is None else f" (value {entry['value']:.4g})"
+    lines = [f"## Margins of {head}{value}", "",
+             "| margin | verdict | runs | worst | first failures |", "|---|---|---|---|---|"]
+    for name, m in entry["margins"].items():
+        verdict = {True: "pass", False: "FAIL", None: "not checked"}[m.get("passed")]
+        worst = m.get("worst_cost") if name == LOAD_MARGIN else m.get("worst_ratio")
+        worst_s = "" if worst is None else (f"cost {worst:.3g}" if name == LOAD_MARGIN
+                                            else f"{worst:.3g}x")
+        fails = "; ".join(m.get("failed", [])[:2])
+        lines.append(f"| {name} | {verdict} | {m.get('runs', 0)} | {worst_s} | {fails} |")
+    if entry.get("skipped"):
+        lines += ["", f"Not checked: {entry['skipped']}."]
+    lines += ["", f"**{'Accepted' if entry.get('accepted') else 'Not accepted'}**: "
+                  f"{'every margin met' if entry.get('accepted') else 'a margin failed'}."]
+    return "\n".join(lines) + "\n"
+
+
 def check_margins(study: Any, st: TuneSettings, train: Sequence[TrainingRig], cfg: "Config",
                   engine: "_Engine", echo: Callable[[str], None] = print,
                   stop: Any = None) -> list[dict[str, Any]]:
@@ -938,11 +1008,12 @@ def check_margins(study: Any, st: TuneSettings, train: Sequence[TrainingRig], cf
 def candidate_margins(st: TuneSettings, train: Sequence[TrainingRig], gains: dict[str, float],
                       cfg: "Config", engine: Callable[[Sequence[RunSpec]], Any],
                       echo: Callable[[str], None] = print, stop: Any = None,
-                      label: str = "candidate") -> dict[str, Any]:
+                      label: str = "candidate", every_margin: bool = False) -> dict[str, Any]:
     """Every margin of one gain set on the training rigs: ``{"gains", "margins": {name:
     MarginResult as a dict}, "accepted"}`` (+ ``skipped`` when one of its own training runs did
     not complete: then nothing more is run and it is rejected). ``engine(specs)`` runs specs
-    (an :class:`Evaluation` back)."""
+    (an :class:`Evaluation` back). A stage that fails ends the check, unless ``every_margin``
+    (``stewart-hil tune --check``: all margins, in one go)."""
     names = margin_names(st.margins)
     entry: dict[str, Any] = {"gains": dict(gains),
                              "margins": {n: asdict(MarginResult(None)) for n in names},
@@ -962,6 +1033,8 @@ def candidate_margins(st: TuneSettings, train: Sequence[TrainingRig], gains: dic
     echo(f"margins of {label}: up to {sum(len(v) for v in mspecs.values())} runs")
     ok = True
     stages = (MARGIN_STAGES[0], MARGIN_STAGES[1] + names[len(MARGINS):])
+    if every_margin:
+        stages = (stages[0] + stages[1],)
     for group in stages:            # a stage that fails rejects: the later stages are not run
         ev = engine([s for name in group for s in mspecs[name]])   # a stage's runs at once
         if ev.interrupted:
