@@ -102,3 +102,27 @@ RJTSC-paper-load:
   include: ../../config/paper/rjtsc.yaml
   set: [rig.load_step.at_s=6.0]
   note: the paper-gain RJTSC, +100 kg at 6 s
+# Which term of the re-tuned RJTSC (RJTSC's defaults since 25 Dec 2026) does the work: one term
+# off at a time, as the ablations of the first tuned RJTSC above (on 20 of the held-out rigs).
+RJTSC-retuned-no-adaptation:
+  controller: RJTSC
+  include: ../../config/tuned/rjtsc-load.yaml
+  set:
+    - "control.friction.gamma1=[1e-9, 1e-9, 1e-9, 1e-9, 1e-9, 1e-9]"
+    - "control.friction.gamma2=[1e-9, 1e-9, 1e-9, 1e-9, 1e-9, 1e-9]"
+  note: (a) adaptation off (Gamma ~ 0, the shared keys, which win over RJTSC's own default)
+RJTSC-retuned-conservative:
+  controller: RJTSC
+  include: ../../config/tuned/rjtsc-load.yaml
+  set: [control.rjtsc.estimator=conservative]
+  note: (b) the conservative fixed-bound estimator in place of the fast one
+RJTSC-retuned-no-nominal:
+  controller: RJTSC
+  include: ../../config/tuned/rjtsc-load.yaml
+  set: [control.rjtsc.nominal_dynamics=false]
+  note: (c) without the nominal dynamics M0, C0, G0
+RJTSC-retuned-no-robust:
+  controller: RJTSC
+  include: ../../config/tuned/rjtsc-load.yaml
+  set: [control.rjtsc.robust_term=false]
+  note: (d) without the Lyapunov robust term u2
