@@ -8,7 +8,13 @@ fails here. Lockstep runs in this process: the same numbers on a loaded machine.
 The thresholds are far inside the effects measured on the held-out rigs (docs/results.md, 100
 rigs x the six full motions, paired median ratios per motion): without the nominal dynamics the
 error grows 51-118x, without the robust term 9.6-18x, without the adaptation 4.9-9.1x, on 99-100 %
-of the rigs. The fast estimator in place of the conservative one is not credited (0.71-1.19)."""
+of the rigs. The fast estimator in place of the conservative one is not credited (0.71-1.19).
+
+RJTSC's shipped law (its defaults since 25 Dec 2026: the re-tuned gains) is guarded the same way
+for the terms its own held-out ablations credit (docs/results.md, "Which term of the re-tuned
+RJTSC does the work", 20 rigs x six motions): the robust term (2.7-4.3x without it, every rig
+and motion) and the nominal dynamics on heave (2.26x); its adaptation is credited on yaw, surge
+and sway only, motions this small population does not run."""
 
 from __future__ import annotations
 
@@ -76,3 +82,44 @@ def test_without_the_adaptation_the_error_grows_at_least_half_again(errors):
 def test_without_the_robust_term_the_error_grows(errors):
     assert np.all(errors["no-robust"] > 1.1 * errors["tuned"])
     assert np.median(errors["no-robust"] / errors["tuned"]) > 1.5
+
+
+#: the shipped law's guard: its defaults (no tuned file), the terms its ablations credit
+SHIPPED_ABLATIONS = {
+    "shipped": ((), MOTIONS),
+    "no-robust": (("control.rjtsc.robust_term=false",), MOTIONS),
+    "no-nominal": (("control.rjtsc.nominal_dynamics=false",), ("heave",)),
+}
+
+
+@pytest.fixture(scope="module")
+def shipped_errors() -> dict[str, dict[str, np.ndarray]]:
+    """max |error| of the shipped law per ablation and motion, rig by rig."""
+    cfg = load_config()
+    motions = {m.label: m for m in tune.tuning_motions(cfg, list(MOTIONS))}
+    out: dict[str, dict[str, list[float]]] = {k: {} for k in SHIPPED_ABLATIONS}
+    for i in RIGS:
+        text = rig_config_text(cfg, SEED, i, f"guard rig {i} of seed {SEED}")
+        for name, (sets, names) in SHIPPED_ABLATIONS.items():
+            for label in names:
+                m = motions[label]
+                row = execute(RunSpec(rig_index=i, config_text=text, controller="RJTSC",
+                                      motion=m.label, motion_source=f"{m.label}.yaml",
+                                      motion_text=m.text, overrides=tune.TUNE_SETS + sets))
+                assert row["status"] == "ok", (name, i, label, row.get("reason"))
+                out[name].setdefault(label, []).append(float(row["max_abs_error"]))
+    return {k: {m: np.asarray(v) for m, v in d.items()} for k, d in out.items()}
+
+
+def test_the_shipped_law_is_within_the_papers_bound_here(shipped_errors):
+    assert np.all(shipped_errors["shipped"]["roll"] < 0.1)
+    assert np.all(shipped_errors["shipped"]["heave"] < 0.7)
+
+
+def test_without_the_robust_term_the_shipped_law_errs_at_least_half_again(shipped_errors):
+    for m in MOTIONS:
+        assert np.all(shipped_errors["no-robust"][m] > 1.5 * shipped_errors["shipped"][m]), m
+
+
+def test_without_the_nominal_dynamics_the_shipped_law_errs_more_on_heave(shipped_errors):
+    assert np.all(shipped_errors["no-nominal"]["heave"] > 1.3 * shipped_errors["shipped"]["heave"])
