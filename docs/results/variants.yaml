@@ -126,3 +126,14 @@ RJTSC-retuned-no-robust:
   include: ../../config/tuned/rjtsc-load.yaml
   set: [control.rjtsc.robust_term=false]
   note: (d) without the Lyapunov robust term u2
+# The PIDJSC re-tune with the load change in the search (docs/tuning.md "(e)"; the same seed,
+# rigs, motions and budget), on the same held-out rigs.
+PIDJSC-retuned:
+  controller: PIDJSC
+  include: ../../config/tuned/pidjsc-load.yaml
+  note: PIDJSC re-tuned with the +100 kg load change in the search (config/tuned/pidjsc-load.yaml)
+PIDJSC-retuned-load:
+  controller: PIDJSC
+  include: ../../config/tuned/pidjsc-load.yaml
+  set: [rig.load_step.at_s=6.0]
+  note: re-tuned PIDJSC, +100 kg at 6 s
