@@ -69,6 +69,10 @@ def offset_position(node: int, at: int, counts: int):
 
 
 #: one short roll period with short ramps (the run-loop tests' motion)
+#: RJTSC with the paper's gains (its defaults until 25 Dec 2026, config/paper/rjtsc.yaml): the
+#: tests written for the paper's numbers load it by name
+PAPER_RJTSC = Path(__file__).resolve().parents[1] / "config" / "paper" / "rjtsc.yaml"
+
 SHORT_ROLL = """\
 trajectory:
   periods: 1

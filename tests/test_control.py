@@ -33,13 +33,15 @@ from stewart_hil.control.tuning import pid_overrides
 from stewart_hil.model import Model
 from stewart_hil.trajectory import Table, hold, tabulate
 
+from conftest import PAPER_RJTSC
+
 T = 0.00157
 BW = 150.0          # control.velocity_filter.bandwidth_hz (default)
 FRACTION = 1.4      # control.rjsc.layer_gain_fraction (default), the paper-gain RJTSC's
 #: RJTSC with the paper's gains (its defaults until 25 Dec 2026): the by-hand checks below use
 #: its round numbers (Kp 1.5 N/mm, the shared 150 Hz filter and Gamma); RJTSC's defaults are the
 #: tuned gains (config/control.yaml), checked against their file in test_the_shipped_rjtsc_...
-PAPER = Path(__file__).resolve().parents[1] / "config" / "paper" / "rjtsc.yaml"
+PAPER = PAPER_RJTSC
 
 
 def paper_config(sets=()):

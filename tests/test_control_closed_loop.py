@@ -7,10 +7,10 @@ each law on a shortened paper motion. Deterministic: the harness has no randomne
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import PAPER_RJTSC
 from test_control_harness import (
     NumpyPlant,
     PlantFriction,
@@ -29,7 +29,7 @@ from stewart_hil.units import Scaling
 
 #: RJTSC with the paper's gains (its defaults until 25 Dec 2026): the theorem's checks below use
 #: its numbers (eta_1 = min(S1 Kp, Kv) = 100, R_z = sqrt(eps_1 / (4 eta_1)))
-PAPER = Path(__file__).resolve().parents[1] / "config" / "paper" / "rjtsc.yaml"
+PAPER = PAPER_RJTSC
 
 
 @pytest.fixture(scope="module")

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import json
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,14 +18,14 @@ from stewart_hil.config import load_config
 from stewart_hil.runtime.loop import PHASES, RunOptions
 from stewart_hil.runtime.sim import simulate
 
-from conftest import SHORT_ROLL, assert_no_leaks, offset_position
+from conftest import PAPER_RJTSC, SHORT_ROLL, assert_no_leaks, offset_position
 
 SETS = ["run.lockstep=false", "run.period_s=0.01", "run.move_to_start_s=0.5",
         "run.stop_ramp_s=0.1"]
 #: the paper-gain RJTSC: RJTSC's shipped gains were tuned at 1.57 ms and checked at 2 ms, and
-#: a 10 ms loop is not theirs (they go unstable there: docs/control.md, section 8); what is
-#: tested here is the loop, not the law
-PAPER = Path(__file__).resolve().parents[1] / "config" / "paper" / "rjtsc.yaml"
+#: a 10 ms loop is not theirs (with this 0.5 s move to the start they safe-stop there:
+#: docs/control.md, section 8); what is tested here is the loop, not the law
+PAPER = PAPER_RJTSC
 TRAJ = SHORT_ROLL
 
 

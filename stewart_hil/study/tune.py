@@ -167,14 +167,15 @@ def configured(cfg: "Config", key: str, section: str | None = None) -> Any:
     return _get(cfg, key)
 
 
-def configured_gains(cfg: "Config", controller: str) -> dict[str, float]:
+def configured_gains(cfg: "Config", controller: str, clip: bool = True) -> dict[str, float]:
     """The law's configured gains as a point of its space: a six-leg list gives its first
-    value, clipped into the parameter's range (the first trial of every study)."""
+    value, clipped into the parameter's range (the first trial of every study; ``clip``
+    False: as given, for ``--check configured``)."""
     out = {}
     for p in SPACES[controller]:
         v = configured(cfg, p.key, SECTIONS[controller])
         v = float(v[0] if isinstance(v, list) else v)
-        out[p.name] = float(min(max(v, p.low), p.high))
+        out[p.name] = float(min(max(v, p.low), p.high)) if clip else v
     return out
 
 
@@ -944,10 +945,7 @@ def _check_gain_set(study: Any, st: TuneSettings, train: Sequence[TrainingRig], 
 
     if check == "configured":
         label, value = "configured", None
-        gains = {}
-        for p in SPACES[st.controller]:
-            v = configured(cfg, p.key, SECTIONS[st.controller])
-            gains[p.name] = float(v[0] if isinstance(v, list) else v)
+        gains = configured_gains(cfg, st.controller, clip=False)
     else:
         hit = [t for t in completed(study) if t.number == int(check)]
         if not hit:
