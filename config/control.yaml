@@ -65,18 +65,21 @@ control:
     gamma1: null                  # this law's adaptation rates; null: control.friction's
     gamma2: null
   pid:
-    # The gains `stewart-hil tune` accepted (trial 58 of 60, training seed 1, 4 rigs; the same
-    # procedure, cost and margins as every law: docs/tuning.md), = config/tuned/pidjsc.yaml: they
-    # meet all six margins (gains x2, one period of delay, rotor inertia x1.3 / x0.7, the 2 ms
-    # hardware period, +100 kg). The earlier 800 / 10 / 10 (tools/tune_pid.py on the default rig
-    # alone) failed four of the five nominal-load margins and are gone (issue 15; docs/control.md
-    # section 9). The paper's: 100 / 10 / 5.
-    kp: [332.68063615497533, 332.68063615497533, 332.68063615497533, 332.68063615497533, 332.68063615497533, 332.68063615497533]  # N/mm
-    ki: [0.8243230732187187, 0.8243230732187187, 0.8243230732187187, 0.8243230732187187, 0.8243230732187187, 0.8243230732187187]  # N/(mm s)
-    kd: [2.2296636687318396, 2.2296636687318396, 2.2296636687318396, 2.2296636687318396, 2.2296636687318396, 2.2296636687318396]  # N s/mm
-    integral_limit_n: 1890.2404720791528  # anti-windup: |Ki integral| clamped; none when saturated
+    # The gains `stewart-hil tune` accepted in the load-aware re-tune (trial 57 of 60, training
+    # seed 1, 4 rigs, the +100 kg load change in the search; the same procedure, cost and margins
+    # as every law: docs/tuning.md), = config/tuned/pidjsc-load.yaml: they meet all six margins
+    # (gains x2, one period of delay, rotor inertia x1.3 / x0.7, the 2 ms hardware period,
+    # +100 kg) and beat the nominal-load tune's trial 58 (config/tuned/pidjsc.yaml, the default
+    # 24-25 Dec 2026) on all 100 held-out rigs' medians (docs/results.md). The earlier
+    # 800 / 10 / 10 (tools/tune_pid.py on the default rig alone) failed four of the five
+    # nominal-load margins and are gone (issue 15; docs/control.md section 9). The paper's:
+    # 100 / 10 / 5.
+    kp: [469.83024232350346, 469.83024232350346, 469.83024232350346, 469.83024232350346, 469.83024232350346, 469.83024232350346]  # N/mm
+    ki: [0.9006310219142784, 0.9006310219142784, 0.9006310219142784, 0.9006310219142784, 0.9006310219142784, 0.9006310219142784]  # N/(mm s)
+    kd: [3.451371586193661, 3.451371586193661, 3.451371586193661, 3.451371586193661, 3.451371586193661, 3.451371586193661]  # N s/mm
+    integral_limit_n: 1912.7357576581137  # anti-windup: |Ki integral| clamped; none when saturated
     s1: [10.0, 10.0, 10.0, 10.0, 10.0, 10.0]        # 1/s, s = e_dot + S1 e of its friction estimator
-    velocity_bandwidth_hz: 130.1797089231729  # its own leg velocity filter (tuned with the gains)
+    velocity_bandwidth_hz: 191.26362660090683  # its own leg velocity filter (tuned with the gains)
     gamma1: null                  # its estimator's adaptation rates; null: control.friction's
     gamma2: null
   # Command limits: the cylinder's peak force (peak torque * 2 pi / lead) times this fraction.

@@ -450,15 +450,16 @@ def test_a_laws_own_adaptation_rates_and_which_key_wins(cfg, model, tmp_path):
 
 
 def test_the_default_pid_is_the_tuned_file(cfg, model):
-    """PIDJSC's defaults are config/tuned/pidjsc.yaml's gains (issue 15: the tuned gains that
-    meet every margin ship), its filter as PIDJSC's own key."""
-    tuned = load_config(Path(__file__).resolve().parents[1] / "config" / "tuned" / "pidjsc.yaml")
-    for key in ("kp", "ki", "kd", "integral_limit_n", "s1"):
+    """PIDJSC's defaults are config/tuned/pidjsc-load.yaml's gains (issue 15: the load-aware
+    re-tune's gains meet every margin and ship), its filter as PIDJSC's own key."""
+    tuned = load_config(Path(__file__).resolve().parents[1] / "config" / "tuned"
+                        / "pidjsc-load.yaml")
+    for key in ("kp", "ki", "kd", "integral_limit_n", "s1", "velocity_bandwidth_hz"):
         assert cfg["control"]["pid"][key] == tuned["control"]["pid"][key], key
-    bw = tuned["control"]["velocity_filter"]["bandwidth_hz"]
-    assert cfg["control"]["pid"]["velocity_bandwidth_hz"] == bw
+    bw = tuned["control"]["pid"]["velocity_bandwidth_hz"]
     assert PIDJSC.from_config(cfg, model).filter.bandwidth_hz == bw
-    assert RJTSC.from_config(cfg, model).filter.bandwidth_hz == BW      # the others: shared
+    assert PIDJSC.from_config(tuned, model).describe() == PIDJSC.from_config(cfg, model).describe()
+    assert RJSC.from_config(cfg, model).filter.bandwidth_hz == BW      # the others: their own
 
 
 def test_the_shipped_rjtsc_is_the_retuned_file(model):

@@ -137,3 +137,28 @@ PIDJSC-retuned-load:
   include: ../../config/tuned/pidjsc-load.yaml
   set: [rig.load_step.at_s=6.0]
   note: re-tuned PIDJSC, +100 kg at 6 s
+# The same four ablations of the re-tuned RJTSC with the load change (+100 kg at 6 s), on the load
+# change's 20 held-out rigs x roll, surge, heave, beside RJTSC-retuned-load.
+RJTSC-retuned-no-adaptation-load:
+  controller: RJTSC
+  include: ../../config/tuned/rjtsc-load.yaml
+  set:
+    - "control.friction.gamma1=[1e-9, 1e-9, 1e-9, 1e-9, 1e-9, 1e-9]"
+    - "control.friction.gamma2=[1e-9, 1e-9, 1e-9, 1e-9, 1e-9, 1e-9]"
+    - rig.load_step.at_s=6.0
+  note: (a) adaptation off, with the load change
+RJTSC-retuned-conservative-load:
+  controller: RJTSC
+  include: ../../config/tuned/rjtsc-load.yaml
+  set: [control.rjtsc.estimator=conservative, rig.load_step.at_s=6.0]
+  note: "(b) the conservative estimator, with the load change (fixed bounds against load-scheduled ones)"
+RJTSC-retuned-no-nominal-load:
+  controller: RJTSC
+  include: ../../config/tuned/rjtsc-load.yaml
+  set: [control.rjtsc.nominal_dynamics=false, rig.load_step.at_s=6.0]
+  note: (c) without the nominal dynamics, with the load change
+RJTSC-retuned-no-robust-load:
+  controller: RJTSC
+  include: ../../config/tuned/rjtsc-load.yaml
+  set: [control.rjtsc.robust_term=false, rig.load_step.at_s=6.0]
+  note: (d) without the robust term, with the load change
