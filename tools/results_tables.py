@@ -37,12 +37,13 @@ def _pct(v: Any) -> str:
     return "-" if v is None else f"{100 * v:.0f} %"
 
 
-def law_table(rep: dict[str, Any], laws: list[str]) -> list[str]:
+def law_table(rep: dict[str, Any], laws: list[str], motions: list[str] | None = None
+              ) -> list[str]:
     """One row per motion and law."""
     lines = ["| motion | law | runs (faults) | max \\|error\\| median [95 %] | p90 [95 %] | "
              "force > 30 Hz median [95 %] (N) | within the RJTSC bound |",
              "|---|---|---|---|---|---|---|"]
-    for m in rep["motions"]:
+    for m in motions or rep["motions"]:
         for law in laws:
             c = rep["cells"].get(m, {}).get(law)
             if c is None:
@@ -59,11 +60,12 @@ def law_table(rep: dict[str, Any], laws: list[str]) -> list[str]:
     return lines
 
 
-def pair_table(rep: dict[str, Any], pairs: list[str]) -> list[str]:
+def pair_table(rep: dict[str, Any], pairs: list[str], motions: list[str] | None = None
+               ) -> list[str]:
     """One row per motion and pair: error ratio and force ratio."""
     lines = ["| motion | A / B | rigs | max \\|error\\| ratio [95 %] | A better | "
              "force > 30 Hz ratio [95 %] | A smaller |", "|---|---|---|---|---|---|---|"]
-    for m in rep["motions"]:
+    for m in motions or rep["motions"]:
         for pair in pairs:
             e = rep["paired"].get(m, {}).get("max_abs_error", {}).get(pair)
             f = rep["paired"].get(m, {}).get("fq_force_hf_rms_n", {}).get(pair)
@@ -84,6 +86,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("report", help="a campaign's report.json")
     ap.add_argument("--laws", required=True, help="comma-separated laws/variants (columns)")
     ap.add_argument("--pairs", default="", help="comma-separated A/B pairs")
+    ap.add_argument("--motions", default="", help="comma-separated motions (default: all)")
     a = ap.parse_args(argv)
     path = Path(a.report)
     try:
@@ -95,14 +98,20 @@ def main(argv: list[str] | None = None) -> int:
     pairs = [x.strip() for x in a.pairs.split(",") if x.strip()]
     unknown = [x for x in laws + [p for q in pairs for p in q.split("/")]
                if x not in rep.get("controllers", [])]
+    motions = [x.strip() for x in a.motions.split(",") if x.strip()] or None
+    bad = [m for m in motions or [] if m not in rep.get("motions", [])]
+    if bad:
+        print(f"results_tables: {path}: no motion {', '.join(bad)} (it has "
+              f"{', '.join(rep.get('motions', []))})", file=sys.stderr)
+        return 2
     if unknown:
         print(f"results_tables: {path}: no rows of {', '.join(sorted(set(unknown)))} (it has "
               f"{', '.join(rep.get('controllers', []))})", file=sys.stderr)
         return 2
-    print("\n".join(law_table(rep, laws)))
+    print("\n".join(law_table(rep, laws, motions)))
     if pairs:
         print()
-        print("\n".join(pair_table(rep, pairs)))
+        print("\n".join(pair_table(rep, pairs, motions)))
     return 0
 
 

@@ -22,7 +22,7 @@ import pytest
 
 CHANNEL = "vcan0"
 HOW_TO_RUN = (
-    "needs SocketCAN vcan0: run `tools/vcan-vm .venv/bin/python -m pytest -m vcan tests` "
+    "needs SocketCAN vcan0: run `tools/vcan-vm .venv/bin/python -m pytest -m vcan tests/vcan` "
     "(or on a Linux box: sudo ip link add dev vcan0 type vcan && sudo ip link set vcan0 up)"
 )
 # Seconds per test; the guest runs Python about 16x slower than the host (`import can` takes ~3 s).

@@ -3,8 +3,9 @@ raw-frame master of tests/test_rig.py in this process: boot-up, a segmented SDO 
 remapping, lockstep cycles with the one-period delay, and a SYNC-loss fault with its EMCY.
 
 Marked ``vcan`` (deselected by default): run it with
-``tools/vcan-vm .venv/bin/python -m pytest -m vcan --color=no tests``. Without vcan0 it skips with
-that reason, unless ``STEWART_HIL_REQUIRE_VCAN=1`` (set by tools/vcan-vm), where it fails.
+``tools/vcan-vm .venv/bin/python -m pytest -m vcan --color=no tests/vcan``. Without vcan0 it
+skips with that reason, unless ``STEWART_HIL_REQUIRE_VCAN=1`` (set by tools/vcan-vm), where it
+fails.
 """
 
 from __future__ import annotations
