@@ -32,6 +32,8 @@ TEST_TIMEOUT = int(os.environ.get("STEWART_HIL_VCAN_TEST_TIMEOUT", "120"))
 def pytest_configure(config: pytest.Config) -> None:
     # Registered here as well as in pyproject.toml, so the marker is known however pytest is run.
     config.addinivalue_line("markers", "vcan: needs SocketCAN vcan0 (run inside tools/vcan-vm)")
+    config.addinivalue_line("markers", "vcan_timeout(seconds): this vcan test's own limit "
+                            "instead of STEWART_HIL_VCAN_TEST_TIMEOUT")
 
 
 @functools.cache
@@ -77,16 +79,20 @@ class VcanTestTimeout(Exception):
 
 @pytest.fixture(autouse=True)
 def vcan_test_timeout(request: pytest.FixtureRequest):
-    """Fail a vcan test that runs longer than TEST_TIMEOUT seconds (SIGALRM, main thread only)."""
+    """Fail a vcan test that runs longer than TEST_TIMEOUT seconds, or its module's
+    ``vcan_timeout(seconds)`` (SIGALRM, main thread only)."""
     if request.node.get_closest_marker("vcan") is None:
         yield
         return
+    own = request.node.get_closest_marker("vcan_timeout")
+    limit = int(own.args[0]) if own is not None else TEST_TIMEOUT
+    what = "its vcan_timeout" if own is not None else "STEWART_HIL_VCAN_TEST_TIMEOUT"
 
     def on_alarm(signum, frame):
-        raise VcanTestTimeout(f"vcan test exceeded {TEST_TIMEOUT} s (STEWART_HIL_VCAN_TEST_TIMEOUT)")
+        raise VcanTestTimeout(f"vcan test exceeded {limit} s ({what})")
 
     previous = signal.signal(signal.SIGALRM, on_alarm)
-    signal.alarm(TEST_TIMEOUT)
+    signal.alarm(limit)
     try:
         yield
     finally:

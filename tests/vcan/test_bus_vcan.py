@@ -2,7 +2,7 @@
 over SocketCAN ``vcan0``: commissioning, a lockstep run, a drive fault and its recovery, the log.
 
 Marked ``vcan``: deselected by default (pyproject addopts); run it with
-``tools/vcan-vm .venv/bin/python -m pytest -m vcan --color=no tests`` (a qemu guest with vcan0,
+``tools/vcan-vm .venv/bin/python -m pytest -m vcan --color=no tests/vcan`` (a guest with vcan0,
 Python there is ~16x slower or worse, hence the generous timeouts). Where there is no vcan0 it skips
 with a reason saying how to run it, unless ``STEWART_HIL_REQUIRE_VCAN=1`` (set by tools/vcan-vm):
 then it fails, so a CI run cannot pass by skipping.
@@ -10,9 +10,7 @@ then it fails, so a CI run cannot pass by skipping.
 
 from __future__ import annotations
 
-import os
 import signal
-import socket
 import subprocess
 import sys
 
@@ -24,52 +22,13 @@ from stewart_hil.bus import DriveInterface, Lifecycle, replay
 from stewart_hil.config import load_config
 from stewart_hil.model import Model, inverse_kinematics, joint_space_terms
 
-pytestmark = pytest.mark.vcan
-
-HOW_TO_RUN = ("needs SocketCAN vcan0: run `tools/vcan-vm .venv/bin/python -m pytest -m vcan "
-              "tests` (or on a Linux box: sudo ip link add dev vcan0 type vcan && "
-              "sudo ip link set vcan0 up)")
-TIMEOUT_S = int(os.environ.get("STEWART_HIL_VCAN_TEST_TIMEOUT", "600"))
+# The guest runs Python ~16x slower: a longer limit than the suite's per-test one.
+pytestmark = [pytest.mark.vcan, pytest.mark.vcan_timeout(600)]
 # Both processes: lockstep, and timeouts sized for an emulated guest CPU.
 SETS = ["can.interface=socketcan", "can.channel=vcan0", "run.lockstep=true",
         "drive.lockstep_timeout_s=120", "can.sdo_timeout_s=10.0", "can.boot_timeout_s=180",
         "can.state_timeout_s=20", "drive.heartbeat_consumer_ms=10000", "can.log_flush_s=0",
         "can.log_format=log"]
-
-
-def vcan_problem() -> str | None:
-    if not hasattr(socket, "AF_CAN"):
-        return "this Python has no socket.AF_CAN"
-    try:
-        sock = socket.socket(socket.AF_CAN, socket.SOCK_RAW, socket.CAN_RAW)
-    except OSError as exc:
-        return f"AF_CAN socket failed ({exc})"
-    with sock:
-        try:
-            sock.bind(("vcan0",))
-        except OSError as exc:
-            return f"cannot bind to vcan0 ({exc})"
-    return None
-
-
-@pytest.fixture(autouse=True)
-def vcan_gate_and_timeout():
-    problem = vcan_problem()
-    if problem is not None:
-        if os.environ.get("STEWART_HIL_REQUIRE_VCAN") == "1":
-            pytest.fail(f"STEWART_HIL_REQUIRE_VCAN=1 but {problem}; {HOW_TO_RUN}", pytrace=False)
-        pytest.skip(f"{HOW_TO_RUN} [here: {problem}]")
-
-    def on_alarm(signum, frame):
-        raise TimeoutError(f"vcan test exceeded {TIMEOUT_S} s (STEWART_HIL_VCAN_TEST_TIMEOUT)")
-
-    previous = signal.signal(signal.SIGALRM, on_alarm)
-    signal.alarm(TIMEOUT_S)
-    try:
-        yield
-    finally:
-        signal.alarm(0)
-        signal.signal(signal.SIGALRM, previous)
 
 
 def run_cycles(hw, n, law, until=None):

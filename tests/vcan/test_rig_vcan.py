@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import os
 import signal
-import socket
 import struct
 import subprocess
 import sys
@@ -23,37 +22,15 @@ import pytest
 from stewart_hil import cia402
 from stewart_hil.cia402 import State
 
-pytestmark = pytest.mark.vcan
-
-HOW_TO_RUN = ("needs SocketCAN vcan0: run `tools/vcan-vm .venv/bin/python -m pytest -m vcan "
-              "--color=no tests` (or on a Linux box: sudo ip link add dev vcan0 type vcan && "
-              "sudo ip link set vcan0 up)")
+# It had no limit of its own before it moved under tests/vcan/ (30 s in the guest): the
+# suite's default 120 s would be too close on a slow host.
+pytestmark = [pytest.mark.vcan, pytest.mark.vcan_timeout(600)]
 # The guest runs Python ~16x slower: lockstep, generous wall-clock timeouts.
 SETS = ["drive.lockstep_timeout_s=5"]
 
 
-def _vcan_problem() -> str | None:
-    if not hasattr(socket, "AF_CAN"):
-        return "this Python has no socket.AF_CAN"
-    try:
-        sock = socket.socket(socket.AF_CAN, socket.SOCK_RAW, socket.CAN_RAW)
-    except OSError as exc:
-        return f"AF_CAN socket failed ({exc})"
-    with sock:
-        try:
-            sock.bind(("vcan0",))
-        except OSError as exc:
-            return f"cannot bind to vcan0 ({exc})"
-    return None
-
-
 @pytest.fixture
 def rig_process():
-    problem = _vcan_problem()
-    if problem is not None:
-        if os.environ.get("STEWART_HIL_REQUIRE_VCAN") == "1":
-            pytest.fail(f"STEWART_HIL_REQUIRE_VCAN=1 but {problem}; {HOW_TO_RUN}", pytrace=False)
-        pytest.skip(f"{HOW_TO_RUN} [here: {problem}]")
     import can
 
     bus = can.Bus(interface="socketcan", channel="vcan0")
