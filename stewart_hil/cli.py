@@ -432,6 +432,10 @@ def _setup_tune(p: argparse.ArgumentParser) -> None:
                    help="with --load-margin: every trial also runs the load margin's runs and "
                         "its value gains max(0, their worst cost - the floor), so the search "
                         "sees the load change (twice the runs a trial; a new study)")
+    p.add_argument("--x2-in-search", action="store_true",
+                   help="every trial also runs the gains x2 margin's runs, and a trial that "
+                        "fails it is infeasible to TPE (Optuna's constraints), so the search "
+                        "learns the 6 dB margin (more runs a trial; a new study)")
     p.add_argument("--out", metavar="DIR", help="tuning directory (tune.sqlite, campaign.sqlite, "
                                                 "report, <law>.yaml)")
     p.add_argument("--check", metavar="TRIAL|configured",
@@ -496,7 +500,8 @@ def cmd_tune(args: argparse.Namespace) -> int:
                         trials=args.trials, seed=args.seed, hw_cfg=hw_cfg, motions=motions,
                         address=args.address, cpus=args.cpus, progress=sys.stdout.isatty(),
                         margins=margins, command=command,
-                        load_search=args.load_in_search, check=args.check)
+                        load_search=args.load_in_search, check=args.check,
+                        x2_search=args.x2_in_search)
     if res.check is not None:
         Console().print(Markdown(tune.check_markdown(res.check)))
         print(f"tuning directory: {res.out_dir} ({res.runs_ran} runs now; {res.wall_s:.0f} s)")

@@ -247,6 +247,47 @@ def test_the_load_in_the_search_adds_its_hinge_and_the_margin_reuses_its_runs(
                       motions=[motion], load_search=True, echo=lambda line: None)
 
 
+def test_the_x2_in_the_search_is_each_trials_constraint_and_the_margin_reuses_its_runs(
+        local_ray, cfg, motion, tmp_path):
+    """--x2-in-search: every trial also runs its gains x2 runs; the trial holds their
+    constraint (:func:`tune.x2_constraint` of its rows, <= 0 when the margin passes), which
+    Optuna stores as the trial's constraint for TPE; its value is the plain one; the walk finds
+    the x2 runs in the store and judges them as the constraint did."""
+    out = tmp_path / "x2-search"
+    res = tune.run_tune(cfg, out, controller="PIDJSC", rigs=1, trials=2, seed=4,
+                        hw_cfg=tune.hardware_config(None, CFG_SETS), motions=[motion],
+                        max_cycles=MAX_CYCLES, sets=RUN_SETS,
+                        margins=tune.MarginSettings(candidates=1), command="pytest",
+                        x2_search=True, echo=lambda line: None)
+    assert (res.trials, res.ran_trials) == (2, 2)
+    study = tune.open_study(out, "PIDJSC", create=False)
+    assert study.user_attrs["settings"]["x2_search"] == {"ratio": 3.0, "floor": 1.0}
+    assert "The gains x2 in the search" in (out / "report.md").read_text()
+    with Store(out) as st:
+        rows = st.rows()
+    st_ = tune.TuneSettings("PIDJSC", 4, 1, tune.tuning_motions(cfg, [motion]),
+                            sets=RUN_SETS, max_cycles=MAX_CYCLES, x2_search=True)
+    signs = {}
+    for t in tune.completed(study):
+        g = tune.gain_sets("PIDJSC", dict(t.params))
+        g2 = tune.gain_sets("PIDJSC", tune.doubled_gains("PIDJSC", dict(t.params)))
+        own = [r for r in rows if r["tune_margin"] == "none" and
+               all(x in r["overrides"] for x in g)]
+        x2 = [r for r in rows if r["tune_margin"] == "gains_x2" and
+              all(x in r["overrides"] for x in g2)]
+        assert len(own) == 1 and len(x2) == 1
+        c = t.user_attrs[tune.X2_ATTR]
+        assert c == tune.x2_constraint(own, x2, st_)
+        assert tuple(t.system_attrs["constraints"]) == (c,)
+        assert t.value == tune.search_value(own, [], st_)
+        signs[t.number] = c <= 0
+    # the walk's candidate: its x2 verdict is the constraint's sign, from the same rows (one x2
+    # run per trial in the store, none run again)
+    cand = study.user_attrs["margins"][0]
+    assert cand["margins"]["gains_x2"]["passed"] is signs[cand["trial"]]
+    assert len([r for r in rows if r["tune_margin"] == "gains_x2"]) == 2
+
+
 def test_the_load_margin_steps_the_payload_mid_window_and_judges_the_cost_alone(
         local_ray, cfg, motion, tmp_path):
     """--load-margin KG: a sixth margin, +KG mid-window on every training run, judged on the

@@ -144,6 +144,57 @@ def test_the_margin_verdict():
     assert tune.judge_margin(base, [None, base[1]], st).passed is None
 
 
+def test_the_x2_constraint_is_the_margin_verdict_as_a_number():
+    """--x2-in-search: the constraint is <= 0 exactly when the gains x2 margin passes (the
+    same rows as test_the_margin_verdict), fail_cost when a run did not complete, and the
+    fingerprint of a study without it is what it was."""
+    st = tune.TuneSettings("PIDJSC", 0, 1, ())
+    base = [_row(0.05, "deg", 10.0), _row(0.3, "mm", 5.0)]          # costs 0.7 and 0.529
+    cases = [[_row(0.1, "deg", 20.0), _row(0.5, "mm", 30.0)],        # passes
+             [_row(0.05, "deg", 10.0), _row(1.0, "mm", 60.0)],       # 2.63 > 3 x 0.529
+             [_row(status="fault", fault=1, stop="safe stop: x"), base[1]]]
+    for rows in cases:
+        c = tune.x2_constraint(base, rows, st)
+        assert (c <= 0) is tune.judge_margin(base, rows, st).passed, rows
+    # the largest excess over max(3 x its own cost, 1): 1.4 - 2.1 on roll, 1.314 - 1.586 here
+    assert tune.x2_constraint(base, cases[0], st) == pytest.approx(
+        max(1.4 - 2.1, 0.5 / 0.7 + 0.6 - 3 * (0.3 / 0.7 + 0.1)))
+    assert tune.x2_constraint(base, cases[1], st) == pytest.approx(1.0 / 0.7 + 1.2 - 3 * (
+        0.3 / 0.7 + 0.1))
+    assert tune.x2_constraint(base, cases[2], st) == st.cost.fail_cost
+    # the trial's own run did not complete: infeasible (the walk would skip the candidate)
+    assert tune.x2_constraint([base[0], _row(stop="safe stop: y")], cases[0], st) == \
+        st.cost.fail_cost
+    tiny = [_row(0.005, "deg", 0.5)]                    # 3 x a tiny cost: up to the floor
+    assert tune.x2_constraint(tiny, [_row(0.08, "deg", 0.5)], st) == pytest.approx(
+        0.8 + 0.01 - 1.0)
+    off = tune.TuneSettings("PIDJSC", 0, 1, ()).fingerprint("h")
+    on = tune.TuneSettings("PIDJSC", 0, 1, (), x2_search=True).fingerprint("h")
+    assert "x2_search" not in off and on == {**off, "x2_search": {"ratio": 3.0, "floor": 1.0}}
+
+
+def test_the_constrained_search_learns_the_feasible_region():
+    """TPE with the x2 constraint (Optuna alone, a synthetic problem whose cheapest trials are
+    infeasible: value x + y / 10, feasible for x >= 0.6): after the random startup trials it
+    proposes mostly feasible trials; without the constraint almost none."""
+    optuna = tune._optuna()
+
+    def feasible_after_startup(constrained: bool, seed: int) -> int:
+        study = optuna.create_study(direction="minimize")
+        dists = {k: optuna.distributions.FloatDistribution(0.0, 1.0) for k in ("x", "y")}
+        n = 0
+        for i in range(tune.STARTUP_TRIALS + 14):
+            number, p = tune.next_trial(study, seed, dists, constrained)
+            tune._set_trial_attr(study, number, tune.X2_ATTR, 0.6 - p["x"])
+            study.tell(number, p["x"] + 0.1 * p["y"])
+            n += i >= tune.STARTUP_TRIALS and p["x"] >= 0.6
+        return n
+
+    for seed in (0, 1):
+        assert feasible_after_startup(True, seed) >= 8
+        assert feasible_after_startup(False, seed) <= 3
+
+
 def _objective(p: dict) -> float:
     return sum((math.log(v) - math.log(3.0)) ** 2 for v in p.values())
 

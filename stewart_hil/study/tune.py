@@ -274,6 +274,11 @@ class TuneSettings:
     #: their costs - ``margins.load_floor``), so TPE is steered away from gains that lose the
     #: payload, not only told at the end (docs/tuning.md, "(e)")
     load_search: bool = False
+    #: the gains x2 inside the search (``--x2-in-search``): every trial also runs the 6 dB
+    #: margin's runs, and a trial that fails that margin (:func:`x2_constraint` > 0) is
+    #: infeasible to TPE (Optuna's ``constraints_func``), so the search learns where the margin
+    #: ends instead of the walk discarding its best trials afterwards; the value is unchanged
+    x2_search: bool = False
 
     def fingerprint(self, cfg_hash: str) -> dict[str, Any]:
         """What defines the trials, which a resume must match (JSON). The margins are not in
@@ -289,7 +294,9 @@ class TuneSettings:
                 # only when on: the studies made before it keep their fingerprint
                 **({"load_search": {"kg": self.margins.load_kg,
                                     "floor": self.margins.load_floor}}
-                   if self.load_search else {})}
+                   if self.load_search else {}),
+                **({"x2_search": {"ratio": self.margins.ratio, "floor": self.margins.floor}}
+                   if self.x2_search else {})}
 
 
 def _jsonable(o: Any) -> Any:
@@ -462,12 +469,7 @@ def margin_specs(st: TuneSettings, rigs: Sequence[TrainingRig], gains: dict[str,
     """The runs of each margin (:func:`margin_names`), in the order of :func:`trial_specs`."""
     ms = st.margins
     g = gain_sets(st.controller, gains)
-    out: dict[str, list[RunSpec]] = {}
-    g2 = gain_sets(st.controller, doubled_gains(st.controller, gains)) \
-        if ms.gain_factor == 2.0 else None
-    if g2 is None:
-        raise ValueError("only the 6 dB gain margin is implemented")
-    out["gains_x2"] = [_spec(st, r, m, g2, margin="gains_x2") for r in rigs for m in st.motions]
+    out: dict[str, list[RunSpec]] = {"gains_x2": x2_specs(st, rigs, gains)}
     fault = f"faults.inject={delay_fault(cfg, ms.delay_syncs)}"
     out["delay_1_period"] = [_spec(st, r, m, g + (fault,), margin="delay_1_period")
                              for r in rigs for m in st.motions]
@@ -480,6 +482,16 @@ def margin_specs(st: TuneSettings, rigs: Sequence[TrainingRig], gains: dict[str,
     if ms.load_kg > 0:
         out[LOAD_MARGIN] = load_specs(st, rigs, gains, cfg)
     return out
+
+
+def x2_specs(st: TuneSettings, rigs: Sequence[TrainingRig], gains: dict[str, float]
+             ) -> list[RunSpec]:
+    """The gains x2 margin's runs, in the order of :func:`trial_specs`; the search's x2 runs
+    (``x2_search``) are the same runs, so the margin finds them in the store."""
+    if st.margins.gain_factor != 2.0:
+        raise ValueError("only the 6 dB gain margin is implemented")
+    g2 = gain_sets(st.controller, doubled_gains(st.controller, gains))
+    return [_spec(st, r, m, g2, margin="gains_x2") for r in rigs for m in st.motions]
 
 
 def load_specs(st: TuneSettings, rigs: Sequence[TrainingRig], gains: dict[str, float],
@@ -541,6 +553,32 @@ def _with_force(error_ratio: float, row: dict[str, Any], cost: CostSettings) -> 
 def trial_value(costs: Sequence[float], cost: CostSettings = CostSettings()) -> float:
     """A trial's value: the ``percentile`` of its runs' costs (numpy's linear interpolation)."""
     return float(np.percentile(np.asarray(costs, dtype=float), cost.percentile))
+
+
+def x2_constraint(base_rows: Sequence[dict[str, Any]], rows: Sequence[dict[str, Any]],
+                  st: TuneSettings) -> float:
+    """The gains x2 margin as a constraint for the search: the largest excess of a x2 run's cost
+    over its allowance max(ratio x the trial's own run's cost, floor); ``fail_cost`` for a run
+    (either) that did not complete. <= 0 exactly when :func:`judge_margin` passes the trial's
+    x2 runs (and its own runs completed, which the walk requires of a candidate)."""
+    worst = -math.inf
+    for b, r in zip(base_rows, rows, strict=True):
+        if not (run_complete(b, st.max_cycles) and run_complete(r, st.max_cycles)):
+            return float(st.cost.fail_cost)
+        cb = run_cost(b, st.cost, st.max_cycles)
+        cr = run_cost(r, st.cost, st.max_cycles)
+        worst = max(worst, cr - max(st.margins.ratio * cb, st.margins.floor))
+    return float(worst) if math.isfinite(worst) else float(st.cost.fail_cost)
+
+
+#: the trial's user attribute that holds :func:`x2_constraint` (``x2_search``)
+X2_ATTR = "x2_constraint"
+
+
+def _x2_constraints(trial: Any) -> tuple[float]:
+    """Optuna's ``constraints_func``: a trial without the attribute counts as infeasible."""
+    c = trial.user_attrs.get(X2_ATTR)
+    return (float(c) if c is not None else CostSettings().fail_cost,)
 
 
 @dataclass
@@ -651,6 +689,9 @@ def _optuna() -> Any:
                           ) from exc
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
+    # TPE's constraints_func (``--x2-in-search``): deprecated in Optuna 5 for
+    # Trial.set_constraint, which Optuna 4 (also supported here) lacks; both read it alike
+    warnings.filterwarnings("ignore", message=".*constraints_func.*", category=FutureWarning)
     return optuna
 
 
@@ -707,11 +748,13 @@ def open_study(out_dir: Path, controller: str | None, create: bool) -> Any:
                                direction="minimize")
 
 
-def _sampler(seed: int, n: int) -> Any:
-    """TPE for trial ``n`` of a study of ``seed``: seeded from both (a resume asks the same)."""
+def _sampler(seed: int, n: int, x2_search: bool = False) -> Any:
+    """TPE for trial ``n`` of a study of ``seed``: seeded from both (a resume asks the same);
+    with ``x2_search`` it reads each trial's :data:`X2_ATTR` as its constraint."""
     optuna = _optuna()
     return optuna.samplers.TPESampler(seed=(int(seed) * 1_000_003 + int(n)) % (2**32),
-                                      multivariate=True, n_startup_trials=STARTUP_TRIALS)
+                                      multivariate=True, n_startup_trials=STARTUP_TRIALS,
+                                      constraints_func=_x2_constraints if x2_search else None)
 
 
 def distributions(controller: str) -> dict[str, Any]:
@@ -803,7 +846,8 @@ def run_tune(cfg: "Config", out_dir: Path, *, controller: str, rigs: int, trials
              address: str | None = None, cpus: int | None = None, progress: bool = False,
              max_cycles: int | None = None, margins: MarginSettings | None = None,
              sets: Sequence[str] = TUNE_SETS, command: str = "", load_search: bool = False,
-             echo: Callable[[str], None] = print, check: str | None = None) -> TuneResult:
+             echo: Callable[[str], None] = print, check: str | None = None,
+             x2_search: bool = False) -> TuneResult:
     """``stewart-hil tune``: run the study up to ``trials`` completed trials, then check the
     margins of the best trials and write the accepted gains and the report (module docstring).
     ``check`` (``--check``): run no trial and no walk; check every margin of one gain set of an
@@ -841,7 +885,7 @@ def run_tune(cfg: "Config", out_dir: Path, *, controller: str, rigs: int, trials
     hw_cfg = hw_cfg if hw_cfg is not None else hardware_config(None, [], margins.hardware)
     st = TuneSettings(controller, int(seed), int(rigs), tuning_motions(cfg, motions),
                       sets=tuple(sets), max_cycles=max_cycles, margins=margins,
-                      load_search=bool(load_search))
+                      load_search=bool(load_search), x2_search=bool(x2_search))
     # what the law's runs read: the configuration without the other laws' own sections, so a
     # change of PIDJSC's defaults leaves an RJTSC tuning valid (campaign.law_config)
     fp = st.fingerprint(config_hash(law_config(cfg.to_dict(), controller)))
@@ -904,14 +948,18 @@ def run_tune(cfg: "Config", out_dir: Path, *, controller: str, rigs: int, trials
             done = completed(study)
             if len(done) >= trials:
                 break
-            number, gains = next_trial(study, seed, dists)
+            number, gains = next_trial(study, seed, dists, st.x2_search)
             specs = trial_specs(st, train, gains)
             lspecs = load_specs(st, train, gains, cfg) if st.load_search else []
-            ev = engine(specs + lspecs)
+            xspecs = x2_specs(st, train, gains) if st.x2_search else []
+            ev = engine(specs + lspecs + xspecs)
             if ev.interrupted:
                 stop.set, stop.signal = True, ev.signal
                 break
             value = search_value(ev.ordered(specs), ev.ordered(lspecs), st)
+            if st.x2_search:            # before tell: the sampler reads it from the trial
+                _set_trial_attr(study, number, X2_ATTR,
+                                x2_constraint(ev.ordered(specs), ev.ordered(xspecs), st))
             study.tell(number, value)
             res.ran_trials += 1
             best = min(t.value for t in completed(study))
@@ -1054,7 +1102,15 @@ def candidate_margins(st: TuneSettings, train: Sequence[TrainingRig], gains: dic
     return entry
 
 
-def next_trial(study: Any, seed: int, dists: dict[str, Any]) -> tuple[int, dict[str, float]]:
+def _set_trial_attr(study: Any, number: int, key: str, value: Any) -> None:
+    """A user attribute of trial ``number`` (a running trial of this study)."""
+    optuna = _optuna()
+    frozen = next(t for t in study.get_trials(deepcopy=False) if t.number == number)
+    optuna.trial.Trial(study, frozen._trial_id).set_user_attr(key, value)
+
+
+def next_trial(study: Any, seed: int, dists: dict[str, Any], x2_search: bool = False
+               ) -> tuple[int, dict[str, float]]:
     """The trial to evaluate next: a stale ``RUNNING`` one (a killed or interrupted call left
     it; its parameters again), else a new one asked of TPE seeded from (seed, the number of
     trials so far): a resumed study asks what an uninterrupted one would have."""
@@ -1062,7 +1118,7 @@ def next_trial(study: Any, seed: int, dists: dict[str, Any]) -> tuple[int, dict[
     stale = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,))
     if stale:
         return stale[0].number, dict(stale[0].params)
-    study.sampler = _sampler(seed, len(study.get_trials(deepcopy=False)))
+    study.sampler = _sampler(seed, len(study.get_trials(deepcopy=False)), x2_search)
     trial = study.ask(dists)
     return trial.number, dict(trial.params)
 
@@ -1166,7 +1222,9 @@ def write_report(out_dir: Path, command: str = "") -> dict[str, Any]:
         "code_version": study.user_attrs.get("code_version"),
         "calls": study.user_attrs.get("calls") or [],
         "trials": len(trials),
-        "curve": [{"trial": t.number, "value": v, "best": b}
+        "curve": [{"trial": t.number, "value": v, "best": b,
+                   **({"x2_constraint": t.user_attrs[X2_ATTR]} if X2_ATTR in t.user_attrs
+                      else {})}
                   for t, v, b in zip(trials, values, best)],
         "first_value": values[0] if values else None,
         "best": None if not ranked else {"trial": ranked[0].number, "value": ranked[0].value,
@@ -1254,7 +1312,12 @@ def markdown(rep: dict[str, Any]) -> str:
              f"its runs" + (
                  f", + max(0, the worst cost over the whole pose of its runs with "
                  f"+{fp['load_search']['kg']:g} kg mid-window - {fp['load_search']['floor']:g}) "
-                 f"(the load change in the search)." if fp.get("load_search") else "."), ""]
+                 f"(the load change in the search)." if fp.get("load_search") else ".")
+             + (f" The gains x2 in the search: every trial also ran its 6 dB runs, and one "
+                f"whose x2 run cost more than max({fp['x2_search']['ratio']:g} x its own, "
+                f"{fp['x2_search']['floor']:g}) was infeasible to TPE "
+                f"({sum(1 for k in rep['curve'] if k.get('x2_constraint', 1.0) <= 0)} of "
+                f"{len(rep['curve'])} trials feasible)." if fp.get("x2_search") else ""), ""]
     best = rep.get("best")
     if best:
         first = rep.get("first_value")
