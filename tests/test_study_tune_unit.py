@@ -193,6 +193,16 @@ def test_the_constrained_search_learns_the_feasible_region():
     for seed in (0, 1):
         assert feasible_after_startup(True, seed) >= 8
         assert feasible_after_startup(False, seed) <= 3
+    # a trial a kill left running, told by a new process (its default sampler in place): its
+    # constraint is stored all the same
+    study = optuna.create_study(direction="minimize")
+    dists = {"x": optuna.distributions.FloatDistribution(0.0, 1.0)}
+    number, p = tune.next_trial(study, 0, dists, True)
+    study.sampler = optuna.samplers.RandomSampler()
+    assert tune.next_trial(study, 0, dists, True) == (number, p)
+    tune._set_trial_attr(study, number, tune.X2_ATTR, 0.25)
+    study.tell(number, 1.0)
+    assert tuple(study.trials[0].system_attrs["constraints"]) == (0.25,)
 
 
 def _objective(p: dict) -> float:

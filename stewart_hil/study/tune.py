@@ -1116,9 +1116,11 @@ def next_trial(study: Any, seed: int, dists: dict[str, Any], x2_search: bool = F
     trials so far): a resumed study asks what an uninterrupted one would have."""
     optuna = _optuna()
     stale = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,))
+    # the sampler in place when the trial is told stores its constraint (x2_search): set it for
+    # a stale trial too, which asks nothing of it
+    study.sampler = _sampler(seed, len(study.get_trials(deepcopy=False)), x2_search)
     if stale:
         return stale[0].number, dict(stale[0].params)
-    study.sampler = _sampler(seed, len(study.get_trials(deepcopy=False)), x2_search)
     trial = study.ask(dists)
     return trial.number, dict(trial.params)
 
