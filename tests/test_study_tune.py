@@ -307,6 +307,14 @@ def test_the_load_margin_steps_the_payload_mid_window_and_judges_the_cost_alone(
         ok = tune.candidate_margins(lax, train, PAPER_PID, cfg, engine, lambda line: None)
         bad = tune.candidate_margins(strict, train, PAPER_PID, cfg, engine, lambda line: None)
         rows = store.rows()
+        # with the load in the search its runs are the trials' own: judged in the first stage
+        # with the gains x2, a candidate that loses the payload is rejected before the other
+        # four margins are judged (their runs, here in the store already, would be new runs)
+        early = tune.candidate_margins(replace(strict, load_search=True), train, PAPER_PID,
+                                       cfg, engine, lambda line: None)
+    assert early["accepted"] is False and early["margins"][tune.LOAD_MARGIN]["passed"] is False
+    assert early["margins"]["gains_x2"]["passed"] is True
+    assert all(early["margins"][n]["passed"] is None for n in tune.MARGINS[1:])
     assert tune.margin_names(lax.margins) == tune.MARGINS + (tune.LOAD_MARGIN,)
     assert ok["accepted"] is True and ok["margins"][tune.LOAD_MARGIN]["passed"] is True
     load = bad["margins"][tune.LOAD_MARGIN]

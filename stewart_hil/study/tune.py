@@ -82,7 +82,8 @@ MARGINS = ("gains_x2", "delay_1_period", "rotor_inertia_x1.3", "rotor_inertia_x0
 #: trial's runs), then the other four in one batch (their runs spread over the cluster together)
 MARGIN_STAGES = (MARGINS[:1], MARGINS[1:])
 #: the load-change margin (opt-in: ``MarginSettings.load_kg`` > 0, ``--load-margin KG``): checked
-#: with the second stage, judged on an absolute cost (:func:`judge_load_margin`)
+#: with the second stage (with ``--load-in-search`` in the first: its runs are the search's),
+#: judged on an absolute cost (:func:`judge_load_margin`)
 LOAD_MARGIN = "load_step"
 #: trials sampled at random before TPE models the history (Optuna's default)
 STARTUP_TRIALS = 10
@@ -1079,6 +1080,11 @@ def candidate_margins(st: TuneSettings, train: Sequence[TrainingRig], gains: dic
     echo(f"margins of {label}: up to {sum(len(v) for v in mspecs.values())} runs")
     ok = True
     stages = (MARGIN_STAGES[0], MARGIN_STAGES[1] + names[len(MARGINS):])
+    if st.load_search and LOAD_MARGIN in names:
+        # the load margin's runs are the search's own (in the store): judged in the first
+        # stage, before the four margins that cost new runs, a candidate that lost the payload
+        # costs nothing more
+        stages = (MARGIN_STAGES[0] + (LOAD_MARGIN,), MARGIN_STAGES[1])
     if every_margin:
         stages = (stages[0] + stages[1],)
     for group in stages:            # a stage that fails rejects: the later stages are not run
