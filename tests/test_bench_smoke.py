@@ -63,13 +63,15 @@ BENCHES: list[Bench] = [
                        "busoff_safe_by_drive_watchdog judges that"}),
     Bench("sim", 150, finite=(
         "realtime_factor", "cycles_per_s", "parts_us.*", "overhead_ratio", "cpu_us_per_cycle",
-        "compare_wall_s", "rss_growth_mb_per_hour", "close_s_per_hour", "reference_us.*")),
+        "compare_wall_s", "rss_growth_mb_per_hour", "close_s_per_hour", "reference_us.*",
+        "numpy.realtime_factor", "numpy.speedup_median", "numpy.parts_us.*")),
     Bench("loop", 150, finite=(
         "platform.lateness_p99_us", "inprocess.lateness_p99_us", "two_process.lateness_p99_us",
         "two_process.tpdo_latency_p99_us", "two_process.interface_ping_pong_us.p50",
         "two_process.pacing.spun_us_per_cycle", "two_process.reference_us",
         "adaptive_spin.spun_us_per_cycle.delta_median",
-        "burst.spun_us_per_cycle.delta_median", "burst.tpdo_latency_p99_us.delta_median")),
+        "burst.spun_us_per_cycle.delta_median", "burst.tpdo_latency_p99_us.delta_median",
+        "compiled.controller_cpu_us.delta_median", "two_process_numpy.controller_cpu_us")),
     Bench("estimator", 150, finite=(
         "fast_convergence_s", "initial_offset.fast_convergence_s",
         "load_change.details.*.true_fc_change_pct.*",

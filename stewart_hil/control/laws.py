@@ -44,6 +44,38 @@ STATUS_NO_TABLE = 8         # update before reset(table): zero force
 RECORD_FIELDS = ("e", "e_dot", "y_dot_hat", "u1", "u2", "u", "Fc_hat", "Fv_hat", "F_L_hat",
                  "rho", "eps_eff")
 
+# -- the compiled cycle (stewart_hil/control/_lawc.c) ------------------------------------------
+# Every per-leg array of a law (state, scratch and gains) is a row of one (len(_ROWS), 6) array
+# and every scalar a slot of one vector, so that the C form and the numpy form work on the same
+# storage; the names and their order are the C file's enums.
+_ROWS = ("p", "v", "r", "e", "e_dot", "sgn", "uf", "s", "u1", "u2", "u", "a", "b", "c", "fc",
+         "fv", "fc_lo_t", "fc_hi_t", "w", "w2", "F_L_hat", "u_prev", "uf_prev", "ydd_prev", "d",
+         "integral", "sat", "abs", "kp", "kv", "ki", "s1", "ma", "gamma1", "gamma2", "fc_lo_max",
+         "fc_hi_max", "fv_lo", "fv_hi", "slope_lo", "slope_hi", "offset", "i_max", "a2")
+_ROW = {name: i for i, name in enumerate(_ROWS)}
+_SLOTS = ("T", "alpha", "beta_T", "fa", "inv_T", "inv_band", "u_max", "inv_adapt", "pull", "rho0",
+          "rho_e", "inv_robust", "eps", "inv_d_cap", "lp", "min_speed", "rho", "eps_eff",
+          "have_prev", "est_T")
+_SLOT = {name: i for i, name in enumerate(_SLOTS)}
+_F_RJTSC, _F_RJSC, _F_PID = 0, 1, 2
+_F_DIFFERENCE, _F_DESIRED, _F_NOMINAL, _F_ROBUST = 4, 8, 16, 32
+_F_LOAD_MODEL, _F_LOAD_APPLIED, _F_MOVING, _F_BAND = 64, 128, 256, 512
+
+
+def _native_kernel() -> Any:
+    """The compiled module, or None (not built, or STEWART_HIL_NATIVE=0)."""
+    import os
+
+    if os.environ.get("STEWART_HIL_NATIVE", "1") == "0":
+        return None
+    try:
+        from stewart_hil.control import _lawc
+    except ImportError:
+        return None
+    if _lawc.layout() != (len(_ROWS), len(_SLOTS)):   # a stale build of an older layout
+        return None
+    return _lawc
+
 
 class Controller:
     """Common state: context, table, velocity filter, friction estimator, output buffers."""
@@ -86,6 +118,7 @@ class Controller:
         (default: the table's first desired leg lengths) with zero velocity, integrators zero."""
         if table is not None:
             self.table = table
+            self._tab_native = _table_native(table)
         self.status = STATUS_OK if self.table is not None else STATUS_NO_TABLE
         if y0 is None:
             y0 = self.table.y_d[0] if self.table is not None else self.ctx.home_legs_m
@@ -100,6 +133,7 @@ class Controller:
         """Switch to another table (e.g. from the move-to-start to the motion) keeping every
         estimate, filter and integrator state; row 0 of the new table follows."""
         self.table = table
+        self._tab_native = _table_native(table)
         if self.status & STATUS_NO_TABLE:
             self.status = STATUS_OK
 
@@ -130,6 +164,9 @@ class Controller:
             k = 0 if k < 0 else n - 1
             st |= STATUS_TABLE_CLAMPED
         y = np.asarray(y, dtype=float)
+        kern = self._kern
+        if kern is not None and self._tab_native and y.shape == (6,):
+            return self._update_native(kern, k, tab, y, st)
         if y.shape != (6,) or not math.isfinite(y.dot(y)):
             self.status = st | STATUS_FAULT
             self.u[:] = 0.0
@@ -157,6 +194,129 @@ class Controller:
         self.status = st
         return u.copy()
 
+    def _update_native(self, kern: Any, k: int, tab: "Table", y: F64, st: int) -> F64:
+        """The cycle of :meth:`update` in C (_lawc.c): the same operations on the same arrays."""
+        if not y.flags.c_contiguous:
+            y = np.ascontiguousarray(y)
+        W, P, flags = self._W, self._P, self._flags
+        ydot, yddot = tab.y_d_dot[k], tab.y_d_ddot[k]
+        if kern.front(W, P, flags, y, tab.y_d[k], ydot, yddot):
+            self.status = st | STATUS_FAULT
+            self.u[:] = 0.0
+            return self._zero.copy()
+        if self._dots:               # RJTSC's nominal dynamics: numpy's (BLAS) products
+            np.dot(tab.M0[k], self._a, out=self.u1)
+            np.dot(tab.C0[k], self._a2, out=self._b)
+        r = kern.back(W, P, flags, ydot, yddot, tab.G0[k], tab.F_L[k])
+        self.status = st | r
+        if r & STATUS_FAULT:
+            return self._zero.copy()
+        return self.u.copy()
+
+    def _native_init(self, law: int) -> None:
+        """Move every per-leg array and scalar of the law into the rows of ``_W`` and the slots
+        of ``_P`` (the attributes become views: the numpy form runs on the same storage) and
+        take the compiled cycle where it is built. Called at the end of each law's __init__."""
+        W = np.zeros((len(_ROWS), 6))
+        P = np.zeros(len(_SLOTS))
+        binds: list[tuple[str, str, int]] = []
+        owner = {id(self): "", id(self.filter): "filter", id(self.est): "est"}
+
+        def bind(obj: Any, attr: str, row: str) -> None:
+            W[_ROW[row]] = getattr(obj, attr)
+            setattr(obj, attr, W[_ROW[row]])
+            binds.append((owner[id(obj)], attr, _ROW[row]))
+
+        f, est = self.filter, self.est
+        for attr, row in (("p", "p"), ("v", "v"), ("_r", "r")):
+            bind(f, attr, row)
+        self.y_dot_hat = f.v
+        for attr in ("e", "e_dot", "sgn", "uf", "s", "u1", "u2", "u", "F_L_hat"):
+            bind(self, attr, attr)
+        for attr, row in (("_a", "a"), ("_b", "b"), ("_abs", "abs")):
+            bind(self, attr, row)
+        for attr in ("fc", "fv", "fc_lo_t", "fc_hi_t", "gamma1", "gamma2", "fc_lo_max",
+                     "fc_hi_max", "fv_lo", "fv_hi"):
+            bind(est, attr, attr)
+        bind(est, "_w", "w")
+        bind(est, "_w2", "w2")
+        law_ = est.law
+        W[_ROW["slope_lo"]] = law_.slope_lo
+        W[_ROW["slope_hi"]] = law_.slope_hi
+        W[_ROW["offset"]] = law_.coulomb_offset_n
+        self._a2 = W[_ROW["a2"]]
+        if f.period != self.T or est.period != self.T:
+            raise ValueError("the filter's, the estimator's and the law's periods differ")
+        P[_SLOT["T"]] = self.T
+        P[_SLOT["alpha"]] = f.alpha
+        P[_SLOT["beta_T"]] = f.beta / f.period
+        P[_SLOT["fa"]] = f.a
+        P[_SLOT["inv_T"]] = 1.0 / f.period
+        P[_SLOT["inv_band"]] = 1.0 / self.band if self.band > 0.0 else 0.0
+        P[_SLOT["u_max"]] = self.u_max
+        P[_SLOT["inv_adapt"]] = self.inv_adapt
+        P[_SLOT["pull"]] = est._pull
+        P[_SLOT["est_T"]] = est.period
+        P[_SLOT["rho"]] = self.rho
+        P[_SLOT["eps_eff"]] = self.eps_eff
+        self.rho = P[_SLOT["rho"]:_SLOT["rho"] + 1].reshape(())
+        self.eps_eff = P[_SLOT["eps_eff"]:_SLOT["eps_eff"] + 1].reshape(())
+        flags = law
+        if f.kind == "difference":
+            flags |= _F_DIFFERENCE
+        if self.use_desired_velocity:
+            flags |= _F_DESIRED
+        if self.band > 0.0:
+            flags |= _F_BAND
+        if est.moving:
+            flags |= _F_MOVING
+        self._W, self._P = W, P
+        self._flags = flags | self._native_layout(W, P, bind)
+        self._binds = tuple(binds)
+        self._dots = bool(self._flags & _F_NOMINAL) and law == _F_RJTSC
+        self._kern = _native_kernel()
+        self._tab_native = True
+
+    def __getstate__(self) -> dict[str, Any]:
+        # copy and pickle: the module is not copied (taken again on the way in), and the views
+        # are made again of the copied storage (a copied view would be an array of its own)
+        state = dict(self.__dict__)
+        state["_kern"] = state["_kern"] is not None
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        native = state.pop("_kern")
+        self.__dict__.update(state)
+        W, P = self._W, self._P
+        for path, attr, row in self._binds:
+            obj = getattr(self, path) if path else self
+            W[row] = getattr(obj, attr)
+            setattr(obj, attr, W[row])
+        self.y_dot_hat = self.filter.v
+        self._a2 = W[_ROW["a2"]]
+        for name in ("rho", "eps_eff"):
+            i = _SLOT[name]
+            P[i] = getattr(self, name)
+            setattr(self, name, P[i:i + 1].reshape(()))
+        self._kern = _native_kernel() if native else None
+
+    def _native_layout(self, W: F64, P: F64, bind: Any) -> int:
+        """The law's own rows and slots (see :meth:`_native_init`); returns its flags."""
+        raise NotImplementedError
+
+    @property
+    def native(self) -> bool:
+        """Whether :meth:`update` runs compiled (stewart_hil/control/_lawc.c)."""
+        return self._kern is not None
+
+    def use_native(self, on: bool) -> None:
+        """Run :meth:`update` compiled (``on``, where built; ImportError if not) or in numpy."""
+        kern = _native_kernel() if on else None
+        if on and kern is None:
+            raise ImportError("stewart_hil.control._lawc (the compiled control laws) is not "
+                              "built in this install (or STEWART_HIL_NATIVE=0)")
+        self._kern = kern
+
     def _law(self, k: int, tab: "Table", vf: F64) -> None:
         raise NotImplementedError
 
@@ -172,6 +332,12 @@ class Controller:
     def describe(self) -> dict[str, Any]:
         """Every setting as used (for compare.json / run.json)."""
         return {"name": self.name, **self.ctx.describe()}
+
+
+def _table_native(tab: "Table") -> bool:
+    """Whether the compiled cycle can read ``tab``'s rows in place (C-ordered float64)."""
+    return all(a.dtype == np.float64 and a.flags.c_contiguous
+               for a in (tab.y_d, tab.y_d_dot, tab.y_d_ddot, tab.M0, tab.C0, tab.G0, tab.F_L))
 
 
 class UnstableLoop(ValueError):
@@ -207,6 +373,17 @@ class _Robust(Controller):
         # rho^2 / eps_eff <= f D_limit (SI); eps in N x robust unit / s: D_si = rho^2/(eps u_r)
         self.inv_d_cap = 1.0 / (f * self.d_limit_si * ctx.robust_length_m) if f > 0 else 0.0
         self.eps_eff = np.full((), self.eps)
+
+    def _native_layout(self, W: F64, P: F64, bind: Any) -> int:
+        bind(self, "_c", "c")
+        for attr in ("kp", "kv", "s1"):
+            bind(self, attr, attr)
+        P[_SLOT["rho0"]] = self.st.rho0_n
+        P[_SLOT["rho_e"]] = self.st.rho_e_n_per_m
+        P[_SLOT["inv_robust"]] = self.inv_robust
+        P[_SLOT["eps"]] = self.eps
+        P[_SLOT["inv_d_cap"]] = self.inv_d_cap
+        return 0
 
     def _robust(self) -> None:
         """u2 from s (already in self.s, SI) into self.u2; rho into self.rho."""
@@ -273,8 +450,31 @@ class RJTSC(_Robust):
         self._u_prev = np.zeros(6)
         self._uf_prev = np.zeros(6)
         self._ydd_prev = np.zeros(6)
-        self._have_prev = False
         self._d = np.zeros(6)
+        self._native_init(_F_RJTSC)
+
+    def _native_layout(self, W: F64, P: F64, bind: Any) -> int:
+        super()._native_layout(W, P, bind)
+        bind(self, "ma", "ma")
+        for attr, row in (("_u_prev", "u_prev"), ("_uf_prev", "uf_prev"),
+                          ("_ydd_prev", "ydd_prev"), ("_d", "d")):
+            bind(self, attr, row)
+        P[_SLOT["lp"]] = self._lp
+        P[_SLOT["min_speed"]] = self.st.load_min_speed_mps
+        flags = _F_NOMINAL if self.nominal else 0
+        if self.robust_on:
+            flags |= _F_ROBUST
+        flags |= _F_LOAD_APPLIED if self.st.load_estimate == "applied" else _F_LOAD_MODEL
+        return flags
+
+    @property
+    def _have_prev(self) -> bool:
+        """Whether the last command is known (the applied load estimate's first cycle)."""
+        return bool(self._P[_SLOT["have_prev"]])
+
+    @_have_prev.setter
+    def _have_prev(self, value: bool) -> None:
+        self._P[_SLOT["have_prev"]] = 1.0 if value else 0.0
 
     @staticmethod
     def from_config(cfg: "Config", model: "Model | None" = None) -> "RJTSC":
@@ -355,6 +555,12 @@ class RJSC(_Robust):
                                 ctx.period_s, moving=False)
         super().__init__(ctx, st, est)
         self.ma = ctx.actuator_mass_kg.copy() if st.actuator_inertia else np.zeros(6)
+        self._native_init(_F_RJSC)
+
+    def _native_layout(self, W: F64, P: F64, bind: Any) -> int:
+        super()._native_layout(W, P, bind)
+        bind(self, "ma", "ma")
+        return 0
 
     @staticmethod
     def from_config(cfg: "Config", model: "Model | None" = None) -> "RJSC":
@@ -400,6 +606,13 @@ class PIDJSC(Controller):
         with np.errstate(divide="ignore"):
             self.i_max = np.where(self.ki > 0, st.integral_limit_n / self.ki, 0.0)
         self._sat = np.zeros(6)
+        self._native_init(_F_PID)
+
+    def _native_layout(self, W: F64, P: F64, bind: Any) -> int:
+        for attr, row in (("kp", "kp"), ("kd", "kv"), ("ki", "ki"), ("s1", "s1"),
+                          ("integral", "integral"), ("_sat", "sat"), ("i_max", "i_max")):
+            bind(self, attr, row)
+        return 0
 
     @staticmethod
     def from_config(cfg: "Config", model: "Model | None" = None) -> "PIDJSC":

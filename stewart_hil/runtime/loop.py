@@ -1042,7 +1042,10 @@ def _parts(loop: CycleLoop, acc0: dict[str, float], acc1: dict[str, float]) -> d
     return {"loop_wall_s": loop.wall_s, "loop_cpu_s": loop.cpu_s,
             "parts_us": {k: v / n * 1e6 for k, v in parts.items()},
             "parts_total_us": total / n * 1e6,
-            "overhead_ratio": loop.wall_s / total if total > 0 else None}
+            "overhead_ratio": loop.wall_s / total if total > 0 else None,
+            # which parts ran compiled (setup.py's optional C extensions; the same numbers)
+            "compiled": {"control": bool(getattr(loop.controller, "native", False)),
+                         "forward_kinematics": bool(loop._fk.native)}}
 
 
 #: the plots show at most this many points per series (a long run is decimated)

@@ -48,11 +48,17 @@ each as subprocesses exactly as a user starts them:
   can.burst=false`` for the master and the rig); ``burst`` compares the two round by round
   (master and rig process CPU per cycle, TPDO latency, lateness). Informational, not judged:
   a full run has it, ``--only two_process --per-frame`` too.
+- ``two_process_numpy``: two_process with the compiled parts off in both processes
+  (``STEWART_HIL_NATIVE=0``: the control laws' cycle, stewart_hil/control/_lawc.c, and the
+  forward kinematics steps, stewart_hil/model/_fkc.c, in their numpy forms, the same numbers);
+  ``compiled`` compares the two round by round. Informational, not judged: a full run has it,
+  ``--only two_process --numpy`` too.
 - Every variant of two_process runs once per round, ``--pairs`` rounds, the order rotated
   each round; the comparisons give each round's difference and the median. Every case has
   ``reference_us`` (:func:`reference_us`: the host's speed just before it, as the time of one
-  RJTSC update in this process), and the comparisons ``master_cpu_per_reference``: this VM's
-  speed moves by 2x within an hour at a load average below 1, which no load figure shows.
+  RJTSC update in its numpy form in this process), and the comparisons
+  ``master_cpu_per_reference``: this VM's speed moves by 2x within an hour at a load average
+  below 1, which no load figure shows.
 
 A run ends early when the loop safe-stops (``stop_reason``, ``safe_stop``); the figures then
 cover the cycles it ran (``cycles``). The figures come from each run's own ``run.json``
@@ -202,8 +208,9 @@ class Sampler:
 
 def run_case(name: str, master_cmd: list[str], out: Path, seconds: float, period: float,
              rig_cmd: list[str] | None, rig_pre: Any, timeout: float,
-             master_pre: Any = None, client: "MonitorClient | None" = None) -> dict[str, Any]:
-    env = dict(os.environ, PYTHONUNBUFFERED="1", MPLBACKEND="Agg")
+             master_pre: Any = None, client: "MonitorClient | None" = None,
+             env_extra: dict[str, str] | None = None) -> dict[str, Any]:
+    env = dict(os.environ, PYTHONUNBUFFERED="1", MPLBACKEND="Agg", **(env_extra or {}))
     res: dict[str, Any] = {"load_before": round(os.getloadavg()[0], 2),
                            "reference_us": reference_us()}
     rig = None
@@ -507,6 +514,9 @@ def main() -> int:
     ap.add_argument("--per-frame", action="store_true",
                     help="with --only two_process: also the case with one datagram per frame "
                          "(can.burst=false) for reference (always in a full run)")
+    ap.add_argument("--numpy", action="store_true",
+                    help="with --only two_process: also the case with the compiled parts off "
+                         "(STEWART_HIL_NATIVE=0) for reference (always in a full run)")
     ap.add_argument("--smoke", action="store_true",
                     help="2 s per case: the code paths, not judged")
     args = ap.parse_args()
@@ -564,7 +574,8 @@ def main() -> int:
             result["inprocess"]["interface"] = "inprocess (stewart_hil.transport.inproc)"
             result["inprocess"]["master_process"] = {"sched_fifo": args.master_fifo}
         def two_case(k: int, name: str | None = None, extra: tuple[str, ...] = (),
-                     rig_extra: tuple[str, ...] = ()) -> dict[str, Any]:
+                     rig_extra: tuple[str, ...] = (),
+                     env_extra: dict[str, str] | None = None) -> dict[str, Any]:
             a, b = free_ports(2)
             rig_cmd = [str(EXE), "rig", "--interface", INTERFACE,
                        "--channel", f"127.0.0.1:{b}>127.0.0.1:{a}", *sets, *rig_extra]
@@ -574,7 +585,7 @@ def main() -> int:
                           "--out", str(out / name), *extra]
             r = run_case(name, master_cmd, out, args.seconds, period, rig_cmd,
                          preexec(rig_cpu, rig_fifo), timeout,
-                         preexec(None, args.master_fifo))
+                         preexec(None, args.master_fifo), env_extra=env_extra)
             r["interface"] = INTERFACE
             if k == 0:
                 r["interface_ping_pong_us"] = ping_pong_us(200 if args.smoke else 2000)
@@ -591,7 +602,8 @@ def main() -> int:
             # each round: drift of a shared machine's speed then falls on all sides alike
             sides = ["off"] + (["on"] if with_monitor else []) + \
                 (["fixed"] if args.only is None or args.fixed_spin else []) + \
-                (["per_frame"] if args.only is None or args.per_frame else [])
+                (["per_frame"] if args.only is None or args.per_frame else []) + \
+                (["numpy"] if args.only is None or args.numpy else [])
             got: dict[str, list[dict[str, Any]]] = {s: [] for s in sides}
             unb = ("--set", "can.burst=false")
             rounds = args.pairs if len(sides) > 1 else 1
@@ -608,6 +620,10 @@ def main() -> int:
                         # the pacer's fixed spin (run.spin_adaptive=false)
                         got[side].append(two_case(k, "two_process_fixed_spin" + sfx,
                                                   ("--set", "run.spin_adaptive=false")))
+                    elif side == "numpy":
+                        # the compiled parts off in both processes (the numpy forms)
+                        got[side].append(two_case(k, "two_process_numpy" + sfx,
+                                                  env_extra={"STEWART_HIL_NATIVE": "0"}))
                     else:
                         # one datagram per frame on both sides (can.burst=false)
                         got[side].append(two_case(k, "two_process_per_frame" + sfx, unb, unb))
@@ -619,6 +635,9 @@ def main() -> int:
             if got.get("per_frame"):
                 result["two_process_per_frame"] = got["per_frame"][0]
                 result["burst"] = burst_effect(offs, got["per_frame"])
+            if got.get("numpy"):
+                result["two_process_numpy"] = got["numpy"][0]
+                result["compiled"] = compiled_effect(offs, got["numpy"])
             if got.get("on"):
                 result["two_process_monitor"] = got["on"][0]
                 result["monitor_pairs"] = monitor_pairs(offs, got["on"])
@@ -687,6 +706,20 @@ def burst_effect(burst: list[dict[str, Any]], per_frame: list[dict[str, Any]]
         ("rig_process_cpu_us_per_cycle", ("rig_process_cpu_us_per_cycle",)),
         ("spun_us_per_cycle", ("pacing", "spun_us_per_cycle")),
         ("controller_cpu_us", ("controller_cpu_us",)),
+        ("tpdo_latency_p99_us", ("tpdo_latency_p99_us",)),
+        ("lateness_p99_us", ("lateness_p99_us",)),
+        ("late_cycles", ("late_cycles",))))
+
+
+def compiled_effect(compiled: list[dict[str, Any]], numpy_: list[dict[str, Any]]
+                    ) -> dict[str, Any]:
+    """two_process (the compiled control laws and forward kinematics) against their numpy
+    forms (STEWART_HIL_NATIVE=0), round by round: the law's time, master and rig process CPU
+    per cycle, TPDO latency, lateness."""
+    return _paired(compiled, numpy_, ("compiled", "numpy"), (
+        ("controller_cpu_us", ("controller_cpu_us",)),
+        ("master_process_cpu_us_per_cycle", ("master_process_cpu_us_per_cycle",)),
+        ("rig_process_cpu_us_per_cycle", ("rig_process_cpu_us_per_cycle",)),
         ("tpdo_latency_p99_us", ("tpdo_latency_p99_us",)),
         ("lateness_p99_us", ("lateness_p99_us",)),
         ("late_cycles", ("late_cycles",))))

@@ -2,7 +2,7 @@
 """Lockstep speed, cost per part, memory and closing cost of `stewart-hil sim`, and the wall time
 of `stewart-hil compare`.
 
-    .venv/bin/python tools/bench/sim.py [--smoke] [--repeats 3] [--no-compare]
+    .venv/bin/python tools/bench/sim.py [--smoke] [--repeats 3] [--no-compare] [--no-numpy]
 
 Prints one JSON object:
 
@@ -23,6 +23,12 @@ Prints one JSON object:
   bookkeeping). Goal <= 1.15.
 - ``cpu_us_per_cycle``: the sim process's CPU (user + system, every thread) over the loop, per
   cycle: compared with the wall per cycle it shows whether the loop waited on anything.
+- ``numpy``: the same default sim with the compiled parts off (``STEWART_HIL_NATIVE=0``: the
+  control laws' cycle, stewart_hil/control/_lawc.c, and the forward kinematics steps,
+  stewart_hil/model/_fkc.c, in numpy), one run after each of the above: its median
+  ``realtime_factor`` and ``parts_us``, ``speedup_median`` (the paired ratio of the realtime
+  factors) and the largest difference of the roll tracking error between the pairs.
+  Informational; ``--no-numpy`` skips it.
 - ``compare_wall_s``: wall time of ``stewart-hil compare`` with its defaults (three laws, six
   motions, two jobs), as a user starts it. Goal <= 40 s.
 - ``rss_growth_mb_per_hour``: the resident memory of a process running a long lockstep run
@@ -78,29 +84,39 @@ def _env() -> dict[str, str]:
     return dict(os.environ, MPLBACKEND="Agg", PYTHONPATH=str(ROOT))
 
 
-def sim_runs(work: Path, repeats: int, cycles: int | None) -> list[dict[str, Any]]:
-    """``stewart-hil sim`` as a user runs it; the loop's figures from each run.json."""
-    runs = []
+def sim_runs(work: Path, repeats: int, cycles: int | None, numpy_: bool = False
+             ) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """``stewart-hil sim`` as a user runs it; the loop's figures from each run.json. With
+    ``numpy_`` each run is followed by one with the compiled parts off (STEWART_HIL_NATIVE=0),
+    interleaved so that the host's drift falls on both alike: (runs, numpy runs)."""
+    runs: list[dict[str, Any]] = []
+    nruns: list[dict[str, Any]] = []
     for i in range(repeats):
-        out = work / f"sim{i}"
-        args = _cmd() + ["sim", "--out", str(out), "--no-live"]
-        if cycles is not None:
-            args += ["--cycles", str(cycles)]
-        t0 = time.perf_counter()
-        p = subprocess.run(args, cwd=work, env=_env(), capture_output=True, text=True)
-        wall = time.perf_counter() - t0
-        if p.returncode != 0:
-            raise SystemExit(f"sim failed ({p.returncode}): {p.stderr.strip()[-400:]}")
-        rj = json.loads((out / "run.json").read_text())
-        tm = rj["timing"]
-        runs.append({"wall_s": wall, "cycles": tm["cycles"], "loop_wall_s": tm["loop_wall_s"],
-                     "ended_normally": rj.get("exit_code") == 0 and not rj.get("fault"),
-                     "realtime_factor": tm["cycles"] * tm["period_s"] / tm["loop_wall_s"],
-                     "parts_us": tm["parts_us"], "overhead_ratio": tm["overhead_ratio"],
-                     "cpu_us_per_cycle": tm.get("loop_cpu_s", math.nan) / tm["cycles"] * 1e6,
-                     "tracking_roll_deg": (rj.get("tracking_errors") or {}).get(
-                         "roll", {}).get("max_abs_error")})
-    return runs
+        runs.append(_sim_run(work / f"sim{i}", cycles, {}))
+        if numpy_:
+            nruns.append(_sim_run(work / f"sim{i}-numpy", cycles, {"STEWART_HIL_NATIVE": "0"}))
+    return runs, nruns
+
+
+def _sim_run(out: Path, cycles: int | None, env_extra: dict[str, str]) -> dict[str, Any]:
+    args = _cmd() + ["sim", "--out", str(out), "--no-live"]
+    if cycles is not None:
+        args += ["--cycles", str(cycles)]
+    t0 = time.perf_counter()
+    p = subprocess.run(args, cwd=out.parent, env={**_env(), **env_extra},
+                       capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    if p.returncode != 0:
+        raise SystemExit(f"sim failed ({p.returncode}): {p.stderr.strip()[-400:]}")
+    rj = json.loads((out / "run.json").read_text())
+    tm = rj["timing"]
+    return {"wall_s": wall, "cycles": tm["cycles"], "loop_wall_s": tm["loop_wall_s"],
+            "ended_normally": rj.get("exit_code") == 0 and not rj.get("fault"),
+            "realtime_factor": tm["cycles"] * tm["period_s"] / tm["loop_wall_s"],
+            "parts_us": tm["parts_us"], "overhead_ratio": tm["overhead_ratio"],
+            "cpu_us_per_cycle": tm.get("loop_cpu_s", math.nan) / tm["cycles"] * 1e6,
+            "tracking_roll_deg": (rj.get("tracking_errors") or {}).get(
+                "roll", {}).get("max_abs_error")}
 
 
 def compare_wall(work: Path, smoke: bool) -> float:
@@ -198,6 +214,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--long-s", type=float, default=240.0,
                     help="rig time of the long run (memory, closing cost)")
     ap.add_argument("--no-compare", action="store_true")
+    ap.add_argument("--no-numpy", action="store_true",
+                    help="skip the reference runs with the compiled parts off "
+                         "(STEWART_HIL_NATIVE=0)")
     ap.add_argument("--keep", metavar="DIR", help="keep the runs in DIR")
     args = ap.parse_args(argv)
     smoke = args.smoke
@@ -207,9 +226,22 @@ def main(argv: list[str] | None = None) -> int:
     work.mkdir(parents=True, exist_ok=True)
     res: dict[str, Any] = {"load_before": os.getloadavg()[0], "smoke": smoke,
                            "reference_us": {"before": reference_us()}}
-    runs = sim_runs(work, repeats, 400 if smoke else None)
+    runs, nruns = sim_runs(work, repeats, 400 if smoke else None, not args.no_numpy)
     res["reference_us"]["after_sim_runs"] = reference_us()
     med = sorted(runs, key=lambda r: r["realtime_factor"])[len(runs) // 2]
+    if nruns:
+        nmed = sorted(nruns, key=lambda r: r["realtime_factor"])[len(nruns) // 2]
+        res["numpy"] = {
+            "realtime_factor": nmed["realtime_factor"], "parts_us": nmed["parts_us"],
+            "speedup_median": float(np.median([a["realtime_factor"] / b["realtime_factor"]
+                                               for a, b in zip(runs, nruns)])),
+            # the laws' two forms give the same commands to the bit; the forward kinematics'
+            # agree to rounding, so the FK-measured tracking error may differ by that much
+            "tracking_roll_deg_max_delta": max(
+                (abs(a["tracking_roll_deg"] - b["tracking_roll_deg"]) for a, b in zip(runs, nruns)
+                 if a["tracking_roll_deg"] is not None and b["tracking_roll_deg"] is not None),
+                default=None),
+            "runs": nruns}
     res.update({"realtime_factor": med["realtime_factor"],
                 "cycles_per_s": med["cycles"] / med["loop_wall_s"],
                 "parts_us": med["parts_us"], "overhead_ratio": med["overhead_ratio"],
