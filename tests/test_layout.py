@@ -19,6 +19,7 @@ def test_every_vcan_test_is_under_tests_vcan_which_ci_runs_in_the_guest():
                           f"{outside}"
     inside = [p for p in (ROOT / "tests" / "vcan").glob("test_*.py") if MARK.search(p.read_text())]
     assert len(inside) >= 6, inside                 # the mark is still what the pattern finds
-    guest = [ln for ln in (ROOT / ".ci" / "run").read_text().splitlines()
-             if ln.startswith("tools/vcan-vm ")]
-    assert len(guest) == 1 and guest[0].split()[-3:] == ["-m", "vcan", "tests/vcan"], guest
+    # the guest's command line (its output redirected on the continuation line)
+    guest = [ln.rstrip(" \\").split(">")[0].split() for ln in
+             (ROOT / ".ci" / "run").read_text().splitlines() if ln.startswith("tools/vcan-vm ")]
+    assert len(guest) == 1 and guest[0][-3:] == ["-m", "vcan", "tests/vcan"], guest

@@ -12,7 +12,7 @@ from stewart_hil.cli import main
 from stewart_hil.config import load_config
 from stewart_hil.errors import ConfigError
 from stewart_hil.study.campaign import (campaign_specs, config_differences, prepare_rigs,
-                                        run_campaign, runs_hash)
+                                        ray_session, run_campaign, runs_hash)
 from stewart_hil.study.store import Store
 from stewart_hil.study.variants import (file_overrides, load_variants, parse_variant, plain,
                                         select, validate)
@@ -132,6 +132,13 @@ def test_the_fingerprint_leaves_out_how_campaigns_run_and_names_what_differs(tmp
 
 @pytest.mark.ray
 def test_variants_run_on_the_same_rigs_and_the_report_groups_by_them(tmp_path):
+    # one local Ray for the four campaigns below (each would otherwise start and stop its own:
+    # ray_session joins a session that is up), the command line's included
+    with ray_session(cpus=2):
+        _variants_on_the_same_rigs(tmp_path)
+
+
+def _variants_on_the_same_rigs(tmp_path):
     motion = write_motion(tmp_path)
     cfg = load_config(sets=list(SHORT_SETS))
     out = tmp_path / "c"
