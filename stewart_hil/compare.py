@@ -74,7 +74,7 @@ def compare(cfg: "Config", user_file: str | None, sets: Sequence[str], out_dir: 
             jobs: int = 2, progress: bool = True) -> dict[str, Any]:
     """Run the grid (``jobs`` worker processes) and write compare.json, compare.md, plots."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    grid = [(m, c) for m in motions for c in controllers]
+    grid = _longest_first([(m, c) for m in motions for c in controllers], cfg)
     results: list[dict[str, Any]] = []
     t0 = time.perf_counter()
     ctx = mp.get_context("spawn")
@@ -98,6 +98,23 @@ def compare(cfg: "Config", user_file: str | None, sets: Sequence[str], out_dir: 
     (out_dir / "compare.md").write_text(markdown_table(report))
     _plots(out_dir, results, controllers)
     return report
+
+
+def _longest_first(grid: list[tuple[str, str]], cfg: "Config") -> list[tuple[str, str]]:
+    """The grid ordered by each motion's duration, longest first (stable): the pool's workers
+    then end together (the longest-processing-time rule; measured on the default grid, the last
+    run no longer starts when the other worker is nearly done). A motion that does not load
+    keeps its place at the end, and its run reports the error."""
+    from stewart_hil.trajectory import load_trajectory
+
+    def duration(motion: str) -> float:
+        try:
+            return float(load_trajectory(motion, cfg).duration)
+        except Exception:       # reported by the run itself, in its worker
+            return -1.0
+
+    d = {m: duration(m) for m in {m for m, _ in grid}}
+    return sorted(grid, key=lambda mc: -d[mc[0]])
 
 
 def _report(cfg: "Config", results: list[dict[str, Any]], controllers: Sequence[str],

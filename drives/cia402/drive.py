@@ -40,6 +40,11 @@ from stewart_hil import cia402
 from stewart_hil.cia402 import Command, Mode, State
 from stewart_hil.units import Scaling
 
+# The states and modes the per-SYNC path compares with, as module constants (an Enum member
+# looked up on its class costs ~130 ns in CPython 3.11; these are the same members).
+_OE, _QSA, _FAULT = State.OPERATION_ENABLED, State.QUICK_STOP_ACTIVE, State.FAULT
+_CSV, _CST, _TQ = Mode.CYCLIC_SYNC_VELOCITY, Mode.CYCLIC_SYNC_TORQUE, Mode.PROFILE_TORQUE
+
 if TYPE_CHECKING:
     from stewart_hil.config.loader import Config
 
@@ -368,7 +373,7 @@ class Drive:
             return False
         self._last_sync = now
         state = self.state
-        torque_on = state == State.OPERATION_ENABLED or state == State.QUICK_STOP_ACTIVE
+        torque_on = state == _OE or state == _QSA
         if torque_on:
             if now + self._sync_timeout < self.next_deadline:   # watchdog (re-)armed
                 self._update_deadline()
@@ -429,7 +434,7 @@ class Drive:
                 return
         else:
             self._over = 0
-        if self.state == State.OPERATION_ENABLED and self.mode_display == Mode.CYCLIC_SYNC_VELOCITY:
+        if self.state == _OE and self.mode_display == _CSV:
             # the reference integrates the target that was active during the past period
             self._pos_ref += self.target_velocity * self.period_s
             fe = self._pos_ref - pos
@@ -441,12 +446,12 @@ class Drive:
     def _control_sync(self) -> None:
         """The torque for the next period (called once per SYNC)."""
         state = self.state
-        if state == State.OPERATION_ENABLED:
+        if state == _OE:
             mode = self.mode_display
-            if mode == Mode.CYCLIC_SYNC_VELOCITY:
+            if mode == _CSV:
                 target = 0 if self.controlword & cia402.CW_HALT else self.target_velocity
                 self._velocity_loop(target)
-            elif mode == Mode.PROFILE_TORQUE:
+            elif mode == _TQ:
                 lim = self._limit
                 target = 0.0 if self.controlword & cia402.CW_HALT else float(self.target_torque)
                 step = self.torque_slope * self.period_s
@@ -456,7 +461,7 @@ class Drive:
                 self._refresh_statusword()                 # target reached (bit 10)
             else:
                 self._control_now()
-        elif state == State.QUICK_STOP_ACTIVE:
+        elif state == _QSA:
             self._qs_periods += 1
             if (abs(self.velocity_actual) <= self.standstill_cps
                     or self._qs_periods * self.period_s >= self.quick_stop_max_s):
@@ -468,14 +473,13 @@ class Drive:
 
     def _control_now(self) -> None:
         """Torque of the modes that follow their target at once (CST, no mode)."""
-        if self.state == State.OPERATION_ENABLED and self.mode_display == Mode.CYCLIC_SYNC_TORQUE:
+        if self.state == _OE and self.mode_display == _CST:
             if self.controlword & cia402.CW_HALT:
                 self._set_torque(0.0)
             else:
                 lim = self._limit
                 self._set_torque(max(-lim, min(lim, float(self.target_torque))))
-        elif self.state == State.OPERATION_ENABLED and self.mode_display not in (
-                Mode.CYCLIC_SYNC_VELOCITY, Mode.PROFILE_TORQUE):
+        elif self.state == _OE and self.mode_display not in (_CSV, _TQ):
             self._set_torque(0.0)
 
     def _velocity_loop(self, target_cps: int) -> None:
@@ -553,7 +557,7 @@ class Drive:
         self.controlword = cw
         cmd = cia402.decode_command(cw, previous)
         state = self.state
-        if state == State.FAULT:
+        if state == _FAULT:
             if cmd == Command.FAULT_RESET:
                 self._fault_reset()
             return
@@ -562,7 +566,7 @@ class Drive:
         if cmd == Command.FAULT_RESET:              # the edge means nothing outside FAULT
             cmd = cia402.decode_command(cw & ~cia402.CW_FAULT_RESET_BIT)
         self._set_state(cia402.next_state(state, cmd))
-        if self.state == State.OPERATION_ENABLED:
+        if self.state == _OE:
             self._control_now()                     # halt bit may have changed
 
     def _set_mode_pdo(self, mode: int) -> None:
@@ -582,9 +586,9 @@ class Drive:
 
     def _set_target_torque(self, value: int) -> None:
         self.target_torque = value
-        if self.state == State.OPERATION_ENABLED and not self._in_sync:
+        if self.state == _OE and not self._in_sync:
             self._control_now()
-            if self.mode_display == Mode.PROFILE_TORQUE:
+            if self.mode_display == _TQ:
                 self._refresh_statusword()
 
     def _set_target_velocity(self, value: int) -> None:
