@@ -101,10 +101,11 @@ def compare(cfg: "Config", user_file: str | None, sets: Sequence[str], out_dir: 
 
 
 def _longest_first(grid: list[tuple[str, str]], cfg: "Config") -> list[tuple[str, str]]:
-    """The grid ordered by each motion's duration, longest first (stable): the pool's workers
-    then end together (the longest-processing-time rule; measured on the default grid, the last
-    run no longer starts when the other worker is nearly done). A motion that does not load
-    keeps its place at the end, and its run reports the error."""
+    """The grid ordered by each motion's duration, longest first (stable): the
+    longest-processing-time rule, so that the pool's workers end close together instead of one
+    of them starting a long run when the other is nearly done (by construction; on this host
+    the gain, at most about one run's length, is inside the noise of the compare's wall time).
+    A motion that does not load goes to the end, and its run reports the error."""
     from stewart_hil.trajectory import load_trajectory
 
     def duration(motion: str) -> float:
