@@ -520,6 +520,10 @@ def test_identify_friction_monitor(tmp_path):
     assert res["listening"] == ["127.0.0.1"]
 
 
+def _has_all(texts: list[str], parts: tuple[str, ...]) -> bool:
+    return all(any(p in t for t in texts) for p in parts)
+
+
 def test_fault_events_live_and_in_mcap(tmp_path):
     """An injected EMCY (node 2, code 0x2310) ends the run in a safe stop: the live view's /events
     and run.mcap's /events carry the EMCY (from the CAN frames, the master's wording), the drive
@@ -532,8 +536,12 @@ def test_fault_events_live_and_in_mcap(tmp_path):
                              str(port)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True)
     try:
-        res = asyncio.run(_client(port, 120.0, proc, done=lambda r: any(
-            "SAFE STOP" in m["message"] for _, m in r["messages"].get("/events", []))))
+        # the client leaves once it has all three (the stop reason comes from the event ring and
+        # the phase change from the rows: two rings, read one after the other, so either may
+        # arrive first), or when the run ends and closes the connection
+        res = asyncio.run(_client(port, 120.0, proc, done=lambda r: _has_all(
+            [m["message"] for _, m in r["messages"].get("/events", [])],
+            ("node 2: EMCY 0x2310", "SAFE STOP", "-> safe_stop"))))
         log, _ = proc.communicate(timeout=240)
     finally:
         if proc.poll() is None:
