@@ -136,6 +136,9 @@ class Rig:
         self.handler_s = 0.0
         self.plant_s = 0.0
         self._last_frames = -math.inf
+        #: the encoder sample of the next SYNC, taken right after the last advance (None: take
+        #: it at the SYNC)
+        self._next_sample: tuple[list[int], list[int]] | None = None
 
     # -- transmit ----------------------------------------------------------------------------
 
@@ -194,7 +197,7 @@ class Rig:
 
     def sync(self, cob: int | None = None) -> None:
         """One SYNC, as a real drive handles it: latch the encoders (the plant state at this
-        SYNC), send the TPDOs and activate the latched targets first, then advance the plant one
+        SYNC, sampled when the last advance ended: it does not move in between), send the TPDOs and activate the latched targets first, then advance the plant one
         period with the torques now active. The TPDOs leave before the plant's work, so the
         master sees them within the transport's latency, not after the physics; the numbers are
         the same as advancing at the start of the next SYNC (the torque activated at SYNC k
@@ -202,7 +205,10 @@ class Rig:
         (a fault, a quick stop) takes effect from the next SYNC: the plant's time step is the
         drive's interpolation period."""
         drives = self.drives
-        counts, cps = self._sample()
+        # the encoders as the last advance left them (sampled then, off this path: the plant
+        # only moves in advance, and a weight or payload change keeps its state)
+        sample, self._next_sample = self._next_sample, None
+        counts, cps = sample if sample is not None else self._sample()
         now = self._clock()
         # every drive's TPDOs first (real drives answer a SYNC in parallel; here in one burst),
         # then each applies its latched targets
@@ -227,6 +233,7 @@ class Rig:
         self.plant_s += time.perf_counter() - t0
         self.cycles += 1
         self.sim_time_s += dt
+        self._next_sample = self._sample()      # the next SYNC's encoders (and its noise draw)
 
     def _sample(self) -> tuple[list[int], list[int]]:
         """Every leg's encoder now: position counts and velocity counts/s (with the rig's
