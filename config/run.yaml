@@ -13,6 +13,9 @@ run:
     sched_fifo_priority: 80    # applied when permitted
     cpu_affinity: [1]          # applied when permitted
     lock_memory: true
+    # PM QoS CPU latency request (/dev/cpu_dma_latency, us) held while the loop runs: idle CPUs
+    # stay in states they leave within this time (0: they poll); null: no request
+    cpu_latency_us: 0
     # GIL hand-over (sys.setswitchinterval): how long another thread of this process (the
     # in-process rig, the CAN log writer) may keep the control thread waiting for the GIL
     switch_interval_s: 0.0005

@@ -68,6 +68,8 @@ BENCHES: list[Bench] = [
     Bench("loop", 150, finite=(
         "platform.lateness_p99_us", "inprocess.lateness_p99_us", "two_process.lateness_p99_us",
         "two_process.tpdo_latency_p99_us", "two_process.interface_ping_pong_us.p50",
+        "platform_round_trip.round_trip_p99_us",
+        "two_process.tpdo_latency_p99_over_round_trip_us",
         "two_process.pacing.spun_us_per_cycle", "two_process.reference_us",
         "adaptive_spin.spun_us_per_cycle.delta_median",
         "burst.spun_us_per_cycle.delta_median", "burst.tpdo_latency_p99_us.delta_median",

@@ -208,3 +208,49 @@ def test_pacer_spin_tolerance_takes_the_accepted_lateness_off_the_spin(tolerance
         p._oversleep(100e-6)                 # every wake-up 100 us late: quantile 100 us
     p._estimate()
     assert p.spin == pytest.approx(expect_us * 1e-6, abs=1e-12)
+
+
+def test_the_cpu_latency_request_is_held_until_released(tmp_path, monkeypatch):
+    """run.realtime.cpu_latency_us: the value goes to the PM QoS file as the kernel reads it
+    (a native int32) and the file stays open (the request lasts as long as it is open) until
+    release_realtime's helper closes it; a second request replaces the first."""
+    import struct
+
+    from stewart_hil.runtime import pacing
+
+    qos = tmp_path / "cpu_dma_latency"
+    qos.write_bytes(b"")
+    monkeypatch.setattr(pacing, "CPU_LATENCY_PATH", str(qos))
+    def held() -> int:
+        return sum(1 for fd in os.listdir("/proc/self/fd")
+                   if os.path.realpath(f"/proc/self/fd/{fd}") == os.path.realpath(qos))
+
+    ok, detail = pacing._request_cpu_latency(25)
+    assert ok and str(qos) in detail and "25 us" in detail
+    assert held() == 1 and qos.read_bytes() == struct.pack("=i", 25)
+    ok, _ = pacing._request_cpu_latency(0)
+    assert ok and held() == 1 and qos.read_bytes() == struct.pack("=i", 0)   # replaced
+    pacing._release_cpu_latency()
+    assert held() == 0 and "fd" not in pacing._CPU_LATENCY
+    pacing._release_cpu_latency()                        # idempotent
+
+
+def test_a_cpu_latency_request_the_process_may_not_make_is_reported(tmp_path, monkeypatch):
+    from stewart_hil.runtime import pacing
+
+    missing = tmp_path / "no" / "cpu_dma_latency"
+    monkeypatch.setattr(pacing, "CPU_LATENCY_PATH", str(missing))
+    ok, detail = pacing._request_cpu_latency(0)
+    assert not ok and str(missing) in detail and "fd" not in pacing._CPU_LATENCY
+
+
+def test_the_cpu_latency_setting_is_validated():
+    from stewart_hil.config import load_config
+    from stewart_hil.errors import ConfigError
+
+    assert load_config(None, ["run.realtime.cpu_latency_us=null"])[
+        "run"]["realtime"]["cpu_latency_us"] is None
+    assert load_config()["run"]["realtime"]["cpu_latency_us"] == 0
+    with pytest.raises(ConfigError) as ei:
+        load_config(None, ["run.realtime.cpu_latency_us=-5"])
+    assert "run.realtime.cpu_latency_us" in str(ei.value) and "\n" not in str(ei.value)

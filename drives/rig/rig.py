@@ -197,8 +197,9 @@ class Rig:
 
     def sync(self, cob: int | None = None) -> None:
         """One SYNC, as a real drive handles it: latch the encoders (the plant state at this
-        SYNC, sampled when the last advance ended: it does not move in between), send the TPDOs and activate the latched targets first, then advance the plant one
-        period with the torques now active. The TPDOs leave before the plant's work, so the
+        SYNC, sampled when the last advance ended: it does not move in between), send the
+        TPDOs and activate the latched targets first, then advance the plant one period with
+        the torques now active. The TPDOs leave before the plant's work, so the
         master sees them within the transport's latency, not after the physics; the numbers are
         the same as advancing at the start of the next SYNC (the torque activated at SYNC k
         drives the interval up to SYNC k + 1 either way). A torque change between two SYNCs

@@ -109,6 +109,7 @@ RULES: dict[str, Rule] = {
     "run.tpdo_wait_fraction": Rule(ge=0.0, le=0.9),
     "run.realtime.sched_fifo_priority": Rule(ge=1, le=99),
     "run.realtime.switch_interval_s": Rule(ge=1e-6, le=0.1),
+    "run.realtime.cpu_latency_us": Rule(ge=0, le=2_000_000_000, nullable=True),
     "run.realtime.cpu_affinity": Rule(any_length=True),
     "run.realtime.cpu_affinity.*": Rule(ge=0, le=4096),
     "run.record.text_max_s": Rule(ge=0.0, le=1e7),

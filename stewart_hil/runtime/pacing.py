@@ -7,6 +7,7 @@ import ctypes.util
 import gc
 import math
 import os
+import struct
 import sys
 import time
 from dataclasses import dataclass, field
@@ -190,12 +191,19 @@ class RealtimeReport:
                 for name, v in self.items.items()]
 
 
+#: the CPU latency request (PM QoS) this process holds while its loop runs: the open file
+#: /dev/cpu_dma_latency (the kernel drops the request when it is closed, at the latest at exit)
+_CPU_LATENCY: dict[str, int] = {}
+CPU_LATENCY_PATH = "/dev/cpu_dma_latency"
+
+
 def apply_realtime(settings: dict[str, Any], enable: bool = True) -> RealtimeReport:
-    """SCHED_FIFO, CPU affinity, locked memory, GC frozen, GIL switch interval: each applied
-    where the process is allowed, reported either way; none is required."""
+    """SCHED_FIFO, CPU affinity, locked memory, the CPU latency request, GC frozen, GIL switch
+    interval: each applied where the process is allowed, reported either way; none is
+    required."""
     rep = RealtimeReport()
     if not enable:
-        for name in ("sched_fifo", "cpu_affinity", "lock_memory"):
+        for name in ("sched_fifo", "cpu_affinity", "lock_memory", "cpu_latency"):
             rep.add(name, False, "lockstep run: no real-time pacing")
     else:
         prio = int(settings.get("sched_fifo_priority", 80))
@@ -219,6 +227,11 @@ def apply_realtime(settings: dict[str, Any], enable: bool = True) -> RealtimeRep
             rep.add("lock_memory", *_mlockall())
         else:
             rep.add("lock_memory", False, "disabled in config")
+        lat = settings.get("cpu_latency_us", 0)
+        if lat is None:
+            rep.add("cpu_latency", False, "not requested (run.realtime.cpu_latency_us: null)")
+        else:
+            rep.add("cpu_latency", *_request_cpu_latency(int(lat)))
     # the young generations only: a full collection of this heap (MuJoCo, numpy, the table)
     # took 0.3-0.9 s per run; frozen and disabled, nothing older is scanned inside the loop
     gc.collect(1)
@@ -234,10 +247,42 @@ def apply_realtime(settings: dict[str, Any], enable: bool = True) -> RealtimeRep
 def release_realtime() -> None:
     gc.enable()
     gc.unfreeze()
+    _release_cpu_latency()
     try:
         os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
     except (OSError, AttributeError):
         pass
+
+
+def _request_cpu_latency(us: int) -> tuple[bool, str]:
+    """Ask the kernel's PM QoS to keep every CPU's wake-up latency at most ``us`` microseconds
+    while the loop runs (what cyclictest does, and real-time guides advise): an idle CPU then
+    waits in a shallow state (with 0: it polls) instead of a sleep state that takes long to
+    leave. On a VM the deep state is HLT, an exit to the hypervisor: measured on this 2-vCPU VM,
+    a paced UDP round trip to a process on the other CPU 160-170 us p50 and 625-846 us p99
+    without the request, 52-58 us and 143-186 us with 0. The idle CPUs' time is spent polling
+    (the host's CPU, not this process's). Replaces a request this process already holds."""
+    _release_cpu_latency()
+    try:
+        fd = os.open(CPU_LATENCY_PATH, os.O_WRONLY)
+    except OSError as exc:
+        return False, f"{CPU_LATENCY_PATH}: {exc.strerror} (needs root or write access to it)"
+    try:
+        os.write(fd, struct.pack("=i", us))
+    except OSError as exc:
+        os.close(fd)
+        return False, f"{CPU_LATENCY_PATH}: {exc.strerror}"
+    _CPU_LATENCY["fd"] = fd
+    return True, f"{CPU_LATENCY_PATH} = {us} us while the loop runs (idle CPUs stay awake)"
+
+
+def _release_cpu_latency() -> None:
+    fd = _CPU_LATENCY.pop("fd", None)
+    if fd is not None:
+        try:
+            os.close(fd)
+        except OSError:
+            pass
 
 
 def _mlockall() -> tuple[bool, str]:

@@ -15,6 +15,16 @@ software in the process can avoid). The two real cases run the paper's roll moti
 ``run.period_s`` (1.57 ms) for ``--seconds`` of loop time (``--cycles``), one after the other,
 each as subprocesses exactly as a user starts them:
 
+- ``platform_round_trip`` (with ``platform``, ``two_process`` and ``two_process_monitor``, at
+  most 20 s): the floor under the TPDO latency as ``platform`` is the floor under the lateness:
+  a SYNC frame at the same deadlines (the same Pacer and real-time settings) over udp_loopback to
+  an echo process scheduled as the rig (same CPU, same SCHED_FIFO) that answers with six frames
+  in one burst, as the rig's TPDOs; ``round_trip_p50/p99/max_us`` from the wake-up to the last
+  answer, ``lost_cycles`` those whose six answers were not in within the run's TPDO wait
+  (``run.tpdo_wait_fraction`` of T). Paced, not back to back as ``interface_ping_pong_us``: both
+  CPUs go idle between cycles, and on a VM waking an idle virtual CPU is most of a round trip.
+  ``two_process.tpdo_latency_p99_over_round_trip_us``: what the drives' emulation and the
+  master's own work add to it at p99.
 - ``inprocess``: ``stewart-hil sim --realtime``: the rig in the master's process on python-can's
   ``virtual`` interface (one GIL for master, drives and plant).
 - ``two_process``: ``stewart-hil rig --interface udp_loopback --channel B>A`` and
@@ -420,6 +430,98 @@ def ping_pong_us(n: int = 2000) -> dict[str, float]:
             "p99": round(float(np.percentile(rtt, 99)) * 1e6, 1), "n": n}
 
 
+ECHO_BURST = """
+import sys, can
+frames = [can.Message(arbitration_id=0x181 + i, data=bytes(8), is_extended_id=False)
+          for i in range(int(sys.argv[2]))]
+with can.Bus(interface="udp_loopback", channel=sys.argv[1]) as bus:
+    print("READY", flush=True)
+    while (m := bus.recv(10.0)) is not None and m.arbitration_id != 0x7FF:
+        with bus.burst():
+            for f in frames:
+                bus.send(f)
+"""
+
+PACED_PING = r"""
+import json, sys, time
+sys.path.insert(0, sys.argv[4])
+import can
+from stewart_hil.runtime.pacing import Pacer, apply_realtime
+from stewart_hil.config import load_config
+cfg = load_config()
+rt = apply_realtime(cfg["run"]["realtime"])
+period, seconds, spin = float(sys.argv[1]), float(sys.argv[2]), float(sys.argv[3])
+adaptive, tolerance, channel = sys.argv[5] == "1", float(sys.argv[6]), sys.argv[7]
+answers, wait = int(sys.argv[8]), float(sys.argv[9])
+n = int(round(seconds / period))
+rtt = []
+lost = 0
+sync = can.Message(arbitration_id=0x080, is_extended_id=False)
+perf = time.perf_counter
+with can.Bus(interface="udp_loopback", channel=channel) as bus:
+    p = Pacer(period, spin, adaptive, tolerance)
+    p.start()
+    for k in range(n):
+        p.wait()
+        t0 = perf()
+        while bus.recv(0.0) is not None:
+            pass                                   # a late answer of the cycle before
+        bus.send(sync)
+        got = 0
+        while got < answers:
+            left = wait - (perf() - t0)
+            if left <= 0.0 or bus.recv(left) is None:
+                break
+            got += 1
+        if got < answers:
+            lost += 1
+        else:
+            rtt.append(perf() - t0)
+    bus.send(can.Message(arbitration_id=0x7FF, is_extended_id=False))
+print(json.dumps({"rtt_s": rtt, "lost": lost, "cycles": n,
+                  "realtime": {k: v["applied"] for k, v in rt.items.items()}}))
+"""
+
+
+def round_trip_case(seconds: float, period: float, spin: float, adaptive: bool,
+                    tolerance: float, answers: int, wait: float,
+                    echo_pre: Any) -> dict[str, Any]:
+    """The floor under two_process's TPDO latency, as ``platform`` is the floor under its
+    lateness: a SYNC frame at the run's deadlines (the same Pacer and real-time settings) over
+    udp_loopback to an echo process scheduled as the rig (same CPU, same SCHED_FIFO) that answers
+    with ``answers`` frames in one burst, as the rig's TPDOs; the time from the deadline's wake-up
+    to the last answer received, in Python through python-can on both sides, and no other work.
+    Paced, not back to back (``interface_ping_pong_us``): between two cycles both CPUs go idle,
+    and on a VM the wake-up of an idle virtual CPU is most of a round trip."""
+    a, b = free_ports(2)
+    load = round(os.getloadavg()[0], 2)
+    echo = subprocess.Popen([sys.executable, "-c", ECHO_BURST, f"127.0.0.1:{b}>127.0.0.1:{a}",
+                             str(answers)], stdout=subprocess.PIPE, text=True,
+                            preexec_fn=echo_pre)
+    try:
+        assert echo.stdout is not None and echo.stdout.readline().strip() == "READY"
+        out = subprocess.run([sys.executable, "-c", PACED_PING, str(period), str(seconds),
+                              str(spin), str(ROOT), "1" if adaptive else "0",
+                              repr(float(tolerance)), f"127.0.0.1:{a}>127.0.0.1:{b}",
+                              str(answers), repr(float(wait))],
+                             capture_output=True, text=True, timeout=seconds * 3 + 60)
+        echo.wait(10)
+    finally:
+        if echo.poll() is None:
+            echo.kill()
+            echo.wait()
+    if out.returncode != 0:
+        return {"error": out.stderr.strip().splitlines()[-1:] or ["failed"]}
+    d = json.loads(out.stdout)
+    rtt = np.asarray(d["rtt_s"])
+    pc = percentiles(rtt, 1e6) if rtt.size else {"p50": None, "p99": None, "max": None}
+    r = lambda x: None if x is None else round(x, 1)  # noqa: E731
+    return {"load_before": load, "cycles": d["cycles"], "answers_per_cycle": answers,
+            "lost_cycles": d["lost"], "round_trip_p50_us": r(pc["p50"]),
+            "round_trip_p99_us": r(pc["p99"]), "round_trip_max_us": r(pc["max"]),
+            "realtime": d["realtime"]}
+
+
 def _may_fifo() -> bool:
     """Whether this process may use SCHED_FIFO (root, CAP_SYS_NICE or an rtprio limit)."""
     import resource
@@ -566,6 +668,14 @@ def main() -> int:
                                                float(run_c["late_fraction"]) * period,
                                                bool(run_c["spin_adaptive"]),
                                                float(run_c["spin_tolerance_s"]))
+        if args.only in (None, "platform", "two_process", "two_process_monitor"):
+            # the floor under the TPDO latency: a paced round trip with no work (6 answers:
+            # the rig's six synchronous TPDOs of the default mapping)
+            run_c = cfg["run"]
+            result["platform_round_trip"] = round_trip_case(
+                min(args.seconds, 20.0), period, float(run_c["spin_s"]),
+                bool(run_c["spin_adaptive"]), float(run_c["spin_tolerance_s"]), 6,
+                float(run_c["tpdo_wait_fraction"]) * period, preexec(rig_cpu, rig_fifo))
         if args.only in (None, "inprocess"):
             result["inprocess"] = run_case(
                 "inprocess", [str(EXE), "sim", *common, "--out", str(out / "inprocess")],
@@ -641,6 +751,11 @@ def main() -> int:
             if got.get("on"):
                 result["two_process_monitor"] = got["on"][0]
                 result["monitor_pairs"] = monitor_pairs(offs, got["on"])
+    two, floor = result.get("two_process") or {}, result.get("platform_round_trip") or {}
+    if two.get("tpdo_latency_p99_us") is not None and floor.get("round_trip_p99_us") is not None:
+        # what the drives' emulation and the master's own work add to the bare round trip
+        two["tpdo_latency_p99_over_round_trip_us"] = round(
+            two["tpdo_latency_p99_us"] - floor["round_trip_p99_us"], 1)
     result["verdict"] = verdict(result, args.smoke)
     print(json.dumps(result))
     return 0
