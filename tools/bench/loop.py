@@ -64,7 +64,10 @@ each as subprocesses exactly as a user starts them:
   ``compiled`` compares the two round by round. Informational, not judged: a full run has it,
   ``--only two_process --numpy`` too.
 - Every variant of two_process runs once per round, ``--pairs`` rounds, the order rotated
-  each round; the comparisons give each round's difference and the median. Every case has
+  each round; the comparisons give each round's difference and the median.
+  ``two_process_rounds``: two_process's own figures in every round and their medians; its
+  master CPU and TPDO latency goals are judged on those medians (``two_process`` itself is the
+  first round). Every case has
   ``reference_us`` (:func:`reference_us`: the host's speed just before it, as the time of one
   RJTSC update in its numpy form in this process), and the comparisons
   ``master_cpu_per_reference``: this VM's speed moves by 2x within an hour at a load average
@@ -739,6 +742,7 @@ def main() -> int:
                         got[side].append(two_case(k, "two_process_per_frame" + sfx, unb, unb))
             offs = got["off"]
             result["two_process"] = offs[0]
+            result["two_process_rounds"] = rounds_summary(offs)
             if got.get("fixed"):
                 result["two_process_fixed_spin"] = got["fixed"][0]
                 result["adaptive_spin"] = adaptive_spin(offs, got["fixed"])
@@ -840,6 +844,22 @@ def compiled_effect(compiled: list[dict[str, Any]], numpy_: list[dict[str, Any]]
         ("late_cycles", ("late_cycles",))))
 
 
+ROUND_KEYS = ("master_process_cpu_us_per_cycle", "tpdo_latency_p99_us", "lateness_p99_us",
+              "late_cycles", "reference_us")
+
+
+def rounds_summary(offs: list[dict[str, Any]]) -> dict[str, Any]:
+    """two_process in each of the bench's interleaved rounds (``--pairs``): the figures its
+    absolute goals judge, per round and their median (what the verdict judges: one 60 s case
+    on this shared VM moved by 20-40 % from round to round, at a load average below 1)."""
+    out: dict[str, Any] = {"rounds": len(offs)}
+    for key in ROUND_KEYS:
+        xs = [r.get(key) for r in offs]
+        out[key] = xs
+        out[f"{key}_median"] = _med(xs)
+    return out
+
+
 def monitor_pairs(offs: list[dict[str, Any]], ons: list[dict[str, Any]]) -> dict[str, Any]:
     """Per interleaved pair (two_process without and with the monitor): the lateness p99 ratio
     and the CPU deltas, and their medians (what the verdict judges)."""
@@ -889,7 +909,8 @@ def verdict(result: dict[str, Any], smoke: bool) -> dict[str, Any]:
     """Issue 13's goals for this bench, judged on what was measured in this run: two_process
     against the platform case of the same run (no cycle later than T/2 where the platform has
     none, lateness p99 within the platform's + 150 us), its master process <= 300 us of CPU per
-    cycle, TPDO latency p99 <= 400 us, and the inprocess case running its whole time. Issue 16's:
+    cycle and TPDO latency p99 <= 400 us (both the median over the ``--pairs`` interleaved
+    rounds: ``two_process_rounds``), and the inprocess case running its whole time. Issue 16's:
     two_process_monitor (the live view on, a client subscribed to every channel) against
     two_process of the same run: controller CPU (the law's mean compute time per cycle) and the
     master process's CPU per cycle at most 20 us more, lateness p99 within 10 %; the client
@@ -917,9 +938,13 @@ def verdict(result: dict[str, Any], smoke: bool) -> dict[str, Any]:
              None if pp99 is None else pp99 + 150.0,
              None if pp99 is not None else "no platform figure")
     if two:
-        goal("two_process.master_process_cpu_us_per_cycle",
-             two.get("master_process_cpu_us_per_cycle"), "<=", 300.0)
-        goal("two_process.tpdo_latency_p99_us", two.get("tpdo_latency_p99_us"), "<=", 400.0)
+        # the median over the interleaved rounds (one round: that round's figure), as the live
+        # view's goals: two_process_rounds has every round's figure
+        rounds = result.get("two_process_rounds") or {}
+        for key, target in (("master_process_cpu_us_per_cycle", 300.0),
+                            ("tpdo_latency_p99_us", 400.0)):
+            med = rounds.get(f"{key}_median")
+            goal(f"two_process.{key}", med if med is not None else two.get(key), "<=", target)
     mon = result.get("two_process_monitor") or {}
     pairs = result.get("monitor_pairs") or {}
     if mon and two and pairs:
