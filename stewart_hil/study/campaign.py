@@ -141,6 +141,7 @@ LATE_KEYS: dict[str, Any] = {
     "run.spin_adaptive": ANY,           # the real-time pacer's spin (docs/runtime.md)
     "run.spin_tolerance_s": ANY,        # the real-time pacer's spin (docs/runtime.md)
     "can.burst": ANY,                   # frames grouped into datagrams, not changed (runtime.md)
+    "run.realtime.cpu_latency_us": ANY,  # real time's CPU latency request (lockstep makes none)
     # a law's own velocity filter (null: the shared control.velocity_filter.bandwidth_hz)
     "control.rjtsc.velocity_bandwidth_hz": None,
     "control.rjsc.velocity_bandwidth_hz": None,
