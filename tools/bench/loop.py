@@ -451,7 +451,7 @@ sys.path.insert(0, sys.argv[4])
 import can
 from stewart_hil.runtime.pacing import Pacer, apply_realtime
 from stewart_hil.config import load_config
-cfg = load_config()
+cfg = load_config(sets=json.loads(sys.argv[-1]))   # the bench's --set overrides
 rt = apply_realtime(cfg["run"]["realtime"])
 period, seconds, spin = float(sys.argv[1]), float(sys.argv[2]), float(sys.argv[3])
 adaptive, tolerance, channel = sys.argv[5] == "1", float(sys.argv[6]), sys.argv[7]
@@ -488,7 +488,7 @@ print(json.dumps({"rtt_s": rtt, "lost": lost, "cycles": n,
 
 def round_trip_case(seconds: float, period: float, spin: float, adaptive: bool,
                     tolerance: float, answers: int, wait: float,
-                    echo_pre: Any) -> dict[str, Any]:
+                    echo_pre: Any, sets: list[str]) -> dict[str, Any]:
     """The floor under two_process's TPDO latency, as ``platform`` is the floor under its
     lateness: a SYNC frame at the run's deadlines (the same Pacer and real-time settings) over
     udp_loopback to an echo process scheduled as the rig (same CPU, same SCHED_FIFO) that answers
@@ -506,7 +506,7 @@ def round_trip_case(seconds: float, period: float, spin: float, adaptive: bool,
         out = subprocess.run([sys.executable, "-c", PACED_PING, str(period), str(seconds),
                               str(spin), str(ROOT), "1" if adaptive else "0",
                               repr(float(tolerance)), f"127.0.0.1:{a}>127.0.0.1:{b}",
-                              str(answers), repr(float(wait))],
+                              str(answers), repr(float(wait)), json.dumps(sets)],
                              capture_output=True, text=True, timeout=seconds * 3 + 60)
         echo.wait(10)
     finally:
@@ -540,7 +540,7 @@ import json, os, sys, time
 sys.path.insert(0, sys.argv[4])
 from stewart_hil.runtime.pacing import Pacer, apply_realtime
 from stewart_hil.config import load_config
-cfg = load_config()
+cfg = load_config(sets=json.loads(sys.argv[-1]))   # the bench's --set overrides
 rt = apply_realtime(cfg["run"]["realtime"])
 period, seconds, spin = float(sys.argv[1]), float(sys.argv[2]), float(sys.argv[3])
 adaptive, tolerance = sys.argv[5] == "1", float(sys.argv[6])
@@ -557,12 +557,14 @@ print(json.dumps({"lateness_s": late, "skipped": p.skipped, "spin_us": p.spin * 
 
 
 def platform_case(seconds: float, period: float, spin: float, late_limit: float,
-                  adaptive: bool = True, tolerance: float = 0.0) -> dict[str, Any]:
+                  adaptive: bool = True, tolerance: float = 0.0,
+                  sets: list[str] | None = None) -> dict[str, Any]:
     """The machine's own limit: the run's pacing (Pacer, the same real-time settings) with no
     work at all, cyclictest-style: what any loop in this process could hold on this machine."""
     load = round(os.getloadavg()[0], 2)
     out = subprocess.run([sys.executable, "-c", PLATFORM, str(period), str(seconds), str(spin),
-                          str(ROOT), "1" if adaptive else "0", repr(float(tolerance))],
+                          str(ROOT), "1" if adaptive else "0", repr(float(tolerance)),
+                          json.dumps(sets or [])],
                          capture_output=True, text=True, timeout=seconds * 3 + 60)
     if out.returncode != 0:
         return {"error": out.stderr.strip().splitlines()[-1:] or ["failed"]}
@@ -670,7 +672,7 @@ def main() -> int:
             result["platform"] = platform_case(args.seconds, period, float(run_c["spin_s"]),
                                                float(run_c["late_fraction"]) * period,
                                                bool(run_c["spin_adaptive"]),
-                                               float(run_c["spin_tolerance_s"]))
+                                               float(run_c["spin_tolerance_s"]), args.set)
         if args.only in (None, "platform", "two_process", "two_process_monitor"):
             # the floor under the TPDO latency: a paced round trip with no work (6 answers:
             # the rig's six synchronous TPDOs of the default mapping)
@@ -678,7 +680,8 @@ def main() -> int:
             result["platform_round_trip"] = round_trip_case(
                 min(args.seconds, 20.0), period, float(run_c["spin_s"]),
                 bool(run_c["spin_adaptive"]), float(run_c["spin_tolerance_s"]), 6,
-                float(run_c["tpdo_wait_fraction"]) * period, preexec(rig_cpu, rig_fifo))
+                float(run_c["tpdo_wait_fraction"]) * period, preexec(rig_cpu, rig_fifo),
+                args.set)
         if args.only in (None, "inprocess"):
             result["inprocess"] = run_case(
                 "inprocess", [str(EXE), "sim", *common, "--out", str(out / "inprocess")],
